@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _engine
 from ._config import build
 from ._validate import check_choice, check_range
 from .mapping import PolarGrid
@@ -314,6 +315,15 @@ class TrajectoryTable:
 # --------------------------------------------------------------------------- policies
 
 
+def _row_products(rows: np.ndarray, belief: np.ndarray) -> list[float]:
+    """rows @ belief.ravel() as a list, summed in the compiled episode loop's order."""
+    if _engine.AVAILABLE:
+        out = np.empty(rows.shape[0])
+        _engine.matvec(rows, np.ascontiguousarray(belief, dtype=float).ravel(), out)
+        return out.tolist()
+    return (rows @ belief.ravel()).tolist()
+
+
 @dataclass(frozen=True)
 class Decision:
     """What a policy chose: the action's index, its name, and whether it is an intervention."""
@@ -373,7 +383,7 @@ class ExpectedLossPolicy(Policy):
 
     def decide(self, *, belief, pose, obstacles) -> Decision:
         k = self.table.index(pose.heading_rad)
-        p_collision = (self._q_by_error[k] @ belief.ravel()).tolist()
+        p_collision = _row_products(self._q_by_error[k], belief)
         c1, last = self.config.collision_cost, self._last_sign
         risk = [dev + (self.config.reversal_cost if sign * last < 0.0 else 0.0)
                 + c1 * (p + unseen)
@@ -423,8 +433,8 @@ class SingleBeamReactionPolicy(Policy):
             raise ValueError("the single-beam rule needs a starboard turn (turn < 0) among actions")
 
     def decide(self, *, belief, pose, obstacles) -> Decision:
-        p1 = min(float(self._u[self.table.index(pose.heading_rad)] @ belief.ravel()),
-                 1.0 - 1e-12)
+        k = self.table.index(pose.heading_rad)
+        p1 = min(_row_products(self._u[k:k + 1], belief)[0], 1.0 - 1e-12)
         if p1 / (1.0 - p1) > self.config.reaction_threshold:
             return self._decision(self._turn, (p1,))
         return self._decision(0, (p1,))
