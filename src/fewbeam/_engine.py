@@ -1,22 +1,25 @@
-"""The episode loop of :func:`fewbeam.episode.run_episode`, compiled as one function.
+"""The per-ping loop compiled: the onboard step and the whole episode, one call each.
 
 A campaign spends its time in the per-ping loop, and in Python every ping of
 every episode pays ~30 calls of microseconds of overhead each: more than the
-physics.  When `numba` is installed (``pip install "fewbeam[fast]"``) the
-whole episode — ping, predict, measurement, Bayes, detections, decision,
-vehicle, contact — runs here in one compiled call per episode.  It calls the
-same kernels as the Python loop (:mod:`fewbeam._kernels`), draws the same
-random numbers from the same generators in the same order, and evaluates the
-policies with the same arithmetic, so it returns the same episode: the tests
-run both loops and compare them.  The Python loop in ``episode.py`` remains
-the reference and the only path that records a history.
+physics.  When `numba` is installed (``pip install "fewbeam[fast]"``):
 
-Every policy of :mod:`fewbeam.avoidance` is supported: its constant tables are
-packed once per (scenario, policy) by :func:`pack` into plain arrays.
+* :func:`onboard_class` gives the vehicle's software — predict, update,
+  decide — as a compiled object whose ``step`` is one call per ping
+  (used by :class:`fewbeam.onboard.OnboardSystem`);
+* :data:`episode` runs a whole episode of :func:`fewbeam.episode.run_episode`
+  — ping, onboard step, detections, vehicle, contact — in one call.
+
+Both call the same kernels as the Python loop (:mod:`fewbeam._kernels`), draw
+the same random numbers from the same generators in the same order, and
+evaluate the policies with the same arithmetic, so they return the same
+episode: the tests run both loops and compare them.  The Python loop in
+``episode.py`` remains the reference and the only one that records a history.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -25,9 +28,6 @@ from . import _kernels
 
 NEVER, EXPECTED_LOSS, SINGLE_BEAM, ORACLE = range(4)
 """Policy kinds the compiled loop knows."""
-
-_OUTCOMES = ("goal", "collision", "left_area", "timeout")
-"""Index = the outcome code the compiled loop returns (as episode.OUTCOMES)."""
 
 
 def _matvec(rows, vector, out):
@@ -39,51 +39,155 @@ def _matvec(rows, vector, out):
         out[a] = acc
 
 
-def _episode(
-        # world and vehicle
-        start, length_m, width_m, time_limit_s, interval_s, substeps, surge_m_s,
-        surge_bias, surge_noise, yaw_bias, yaw_noise, max_turn, vehicle_radius,
-        # obstacles
-        ox, oy, oradius, lateral, sag, share,
-        # simulator
-        needs_sonar, rayleigh, background, amplitude_scale, h_gain_sl, az_origin, az_step,
-        absorption_per_m, r0, bin_length, m,
-        # grid, motion and measurement
-        initial_belief, sector_lo, sector_hi, cell_length, op_data, op_indices, op_indptr,
-        op_prior_entering, inv_background_flat, g, const, gather, n_p, n_u, log_q, informative,
-        n_window_others, log_pi, llr_limit, log_odds_limit,
-        # policy
-        kind, action_turn, steering_gain, n_levels, error_step, n_errors, q_by_error, deviation,
-        unseen, signs, collision_cost, reversal_cost, clear_probability, u_zone, threshold,
-        turn_action, straight_x, straight_y, turns_x, turns_y, safety_margin, oracle_step,
-        # random streams
-        sensor_rng, motion_rng):
-    """One episode; returns (outcome code, time, path, closest, interventions, pings, detected)."""
+def _command_level(choice, heading, action_turn, steering_gain, max_turn, n_levels):
+    """Quantised yaw-rate level of an action (avoidance.yaw_rate_command + Scenario.yaw_level)."""
+    if action_turn[choice] == 0.0:
+        error = (heading + math.pi) % (2.0 * math.pi) - math.pi
+        command = max(-max_turn, min(max_turn, -steering_gain * error))
+    else:
+        command = action_turn[choice] * max_turn
+    frac = (command + max_turn) / (2.0 * max_turn)
+    return int(round(min(max(frac, 0.0), 1.0) * (n_levels - 1)))
+
+
+class _Onboard:
+    """Compiled onboard system: belief, last command, encounter side; see onboard.OnboardSystem.
+
+    ``motion`` = (data, indices, indptr per level, prior·entering per level) of
+    the stacked CSR transition operators; ``measurement`` = the LLR kernel's
+    constant arguments; ``policy`` = (kind, action turns, steering gain, yaw
+    levels, max turn rate, heading-error step, number of errors, q per error,
+    deviation, unseen, signs, C1, reversal cost, clear probability, reaction
+    zone, reaction threshold, reaction turn).
+    """
+
+    def __init__(self, motion, measurement, policy, initial, log_odds_limit):
+        self.motion = motion
+        self.measurement = measurement
+        self.policy = policy
+        self.initial = initial
+        self.log_odds_limit = log_odds_limit
+        self.belief = initial.copy()
+        self.predicted = initial.copy()
+        self.llr = np.zeros_like(initial)
+        n_actions = policy[1].size
+        self.p_actions = np.zeros(n_actions)
+        self.risk = np.zeros(n_actions)
+        self.level = -1
+        self.last_sign = 0.0
+
+    def reset(self):
+        self.belief[:] = self.initial
+        self.level = -1
+        self.last_sign = 0.0
+
+    def update(self, intensity_flat):
+        """Predict with the last command (if any), then the Bayes update with one ping."""
+        data, indices, indptr, prior_entering = self.motion
+        source = self.belief
+        if self.level >= 0:
+            csr_predict(data, indices, indptr[self.level], self.belief.ravel(),
+                        prior_entering[self.level], self.predicted.ravel())
+            source = self.predicted
+        log_likelihood_ratio(intensity_flat, *self.measurement, self.llr)
+        bayes_update(source, self.llr, self.log_odds_limit, self.belief)
+
+    def decide(self, heading):
+        """Action index for the current belief and heading; sets the command's yaw level."""
+        (kind, action_turn, steering_gain, n_levels, max_turn, error_step, n_errors, q_by_error,
+         deviation, unseen, signs, collision_cost, reversal_cost, clear_probability, u_zone,
+         threshold, turn_action) = self.policy
+        choice = 0
+        if kind == EXPECTED_LOSS or kind == SINGLE_BEAM:
+            error = (heading + math.pi) % (2.0 * math.pi) - math.pi
+            k = int(round(error / error_step)) + (n_errors - 1) // 2
+            k = min(max(k, 0), n_errors - 1)
+            belief = self.belief.ravel()
+            p = self.p_actions
+            if kind == EXPECTED_LOSS:
+                matvec(q_by_error[k], belief, p)
+                risk = self.risk
+                for a in range(p.size):
+                    reversal = reversal_cost if signs[a] * self.last_sign < 0.0 else 0.0
+                    risk[a] = deviation[k, a] + reversal + collision_cost * (p[a] + unseen[k, a])
+                for a in range(1, p.size):
+                    if risk[a] < risk[choice]:
+                        choice = a
+                if choice:
+                    self.last_sign = signs[choice]
+                elif p[0] + unseen[k, 0] < clear_probability:
+                    self.last_sign = 0.0
+            else:
+                matvec(u_zone[k:k + 1], belief, p)
+                p1 = min(p[0], 1.0 - 1e-12)
+                if p1 / (1.0 - p1) > threshold:
+                    choice = turn_action
+        self.command(choice, heading)
+        return choice
+
+    def command(self, choice, heading):
+        """Record the yaw level that executes ``choice`` (the next predict uses it)."""
+        action_turn, steering_gain, n_levels, max_turn = self.policy[1:5]
+        self.level = command_level(choice, heading, action_turn, steering_gain, max_turn,
+                                    n_levels)
+        return self.level
+
+    def step(self, intensity_flat, heading):
+        self.update(intensity_flat)
+        return self.decide(heading)
+
+
+@functools.cache
+def _compiled_class(motion_type, measurement_type, policy_type, belief_type):
+    from numba import float64, int64
+    from numba.experimental import jitclass
+    vector = float64[::1]
+    spec = [("motion", motion_type), ("measurement", measurement_type), ("policy", policy_type),
+            ("initial", belief_type), ("belief", belief_type), ("predicted", belief_type),
+            ("llr", belief_type), ("log_odds_limit", float64), ("p_actions", vector),
+            ("risk", vector), ("level", int64), ("last_sign", float64)]
+    return jitclass(spec)(_Onboard)
+
+
+def onboard_class(motion, measurement, policy, initial):
+    """The compiled onboard class for these argument types (compiled once per types)."""
+    typeof = _kernels.numba.typeof
+    return _compiled_class(typeof(motion), typeof(measurement), typeof(policy), typeof(initial))
+
+
+def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, substeps, surge_m_s,
+             surge_bias, surge_noise, yaw_bias, yaw_noise, vehicle_radius, ox, oy, oradius,
+             lateral, sag, share, rayleigh, background, amplitude_scale, h_gain_sl, az_origin,
+             az_step, absorption_per_m, r0, bin_length, m, sector_lo, sector_hi, cell_length,
+             straight_x, straight_y, turns_x, turns_y, safety_margin, oracle_step, sensor_rng,
+             motion_rng):
+    """One episode; returns (outcome code, time, path, closest, interventions, pings, detected).
+
+    The loop of episode.run_episode, step for step (see there).
+    """
+    kind, action_turn, steering_gain, n_levels, max_turn = onboard.policy[:5]
+    needs_sonar = kind == EXPECTED_LOSS or kind == SINGLE_BEAM
     n_beams, n_bins = background.shape
-    n_sectors, n_rings = initial_belief.shape
+    n_sectors, n_rings = onboard.initial.shape
     n_obstacles = ox.size
     n_actions = action_turn.size
     x, y, heading = start[0], start[1], start[2]
-    belief = initial_belief.copy().ravel()
+    onboard.reset()
     detected = np.full(n_obstacles, np.nan)
     contact = oradius + vehicle_radius
     closest = math.inf
     path = 0.0
     interventions = 0
-    level = -1
-    last_sign = 0.0
-    p_actions = np.empty(n_actions)
-    risk = np.empty(n_actions)
     t = 0.0
     pings = 0
     outcome = 3
     dt = interval_s / substeps
+    intensity = np.empty((n_beams, n_bins))
     while t < time_limit_s:
         if needs_sonar:
-            # 1. the ping, from the true pose
-            echo = _kernels.echo_intensity(ox, oy, lateral, sag, share, x, y, heading, h_gain_sl,
-                                           az_origin, az_step, absorption_per_m, r0, bin_length,
-                                           n_bins, m)
+            # 1. the ping, from the true pose (PingSimulator.ping)
+            echo = echo_intensity(ox, oy, lateral, sag, share, x, y, heading, h_gain_sl,
+                                  az_origin, az_step, absorption_per_m, r0, bin_length, n_bins, m)
             if rayleigh:
                 intensity = sensor_rng.standard_exponential((n_beams, n_bins))
                 for b in range(n_beams):
@@ -92,22 +196,14 @@ def _episode(
             else:
                 re = sensor_rng.standard_normal((n_beams, n_bins))
                 im = sensor_rng.standard_normal((n_beams, n_bins))
-                intensity = np.empty((n_beams, n_bins))
                 for b in range(n_beams):
                     for k in range(n_bins):
                         a = math.sqrt(echo[b, k]) + amplitude_scale[b, k] * re[b, k]
                         c = amplitude_scale[b, k] * im[b, k]
                         intensity[b, k] = a * a + c * c
-            # 2. predict with the command just executed, 3. update
-            if level >= 0:
-                belief = _kernels.csr_predict(op_data, op_indices, op_indptr[level], belief,
-                                              op_prior_entering[level])
-            llr = _kernels.log_likelihood_ratio(
-                intensity.ravel(), inv_background_flat, g, const, gather, n_sectors, n_p, n_u,
-                log_q, informative, n_window_others, log_pi, llr_limit)
-            belief = _kernels.bayes_update(belief.reshape(n_sectors, n_rings), llr,
-                                           log_odds_limit).ravel()
-            # first detection of each obstacle's near side (as episode._note_detections)
+            # 2.–3. predict and update; the first detection of each obstacle's near side
+            onboard.update(intensity.ravel())
+            belief = onboard.belief
             ch, sh = math.cos(heading), math.sin(heading)
             for i in range(n_obstacles):
                 if detected[i] == detected[i]:
@@ -122,65 +218,42 @@ def _episode(
                 j = -1
                 while j + 1 < n_sectors and sector_lo[j + 1] <= azimuth:
                     j += 1
-                if j >= 0 and azimuth < sector_hi[j] and belief[j * n_rings + ring] > 0.5:
+                if j >= 0 and azimuth < sector_hi[j] and belief[j, ring] > 0.5:
                     detected[i] = rng_m
         pings += 1
 
         # 4. decide
-        choice = 0
-        error = (heading + math.pi) % (2.0 * math.pi) - math.pi
-        if kind == EXPECTED_LOSS or kind == SINGLE_BEAM:
-            k = int(round(error / error_step)) + (n_errors - 1) // 2
-            k = min(max(k, 0), n_errors - 1)
-            if kind == EXPECTED_LOSS:
-                matvec(q_by_error[k], belief, p_actions)
+        if needs_sonar:
+            choice = onboard.decide(heading)
+        else:
+            choice = 0
+            if kind == ORACLE and n_obstacles:
+                best = -math.inf
+                ch, sh = math.cos(heading), math.sin(heading)
                 for a in range(n_actions):
-                    reversal = reversal_cost if signs[a] * last_sign < 0.0 else 0.0
-                    risk[a] = deviation[k, a] + reversal + collision_cost * (p_actions[a]
-                                                                             + unseen[k, a])
-                for a in range(1, n_actions):
-                    if risk[a] < risk[choice]:
+                    if a == 0:
+                        error = (heading + math.pi) % (2.0 * math.pi) - math.pi
+                        k = int(round(error / oracle_step)) + (straight_x.shape[0] - 1) // 2
+                        lx, ly = straight_x[k], straight_y[k]
+                    else:
+                        lx, ly = turns_x[a], turns_y[a]
+                    gap = math.inf
+                    for p in range(lx.size):
+                        px = x + ch * lx[p] - sh * ly[p]
+                        py = y + sh * lx[p] + ch * ly[p]
+                        for i in range(n_obstacles):
+                            d = math.hypot(px - ox[i], py - oy[i]) - oradius[i] - vehicle_radius
+                            if d < gap:
+                                gap = d
+                    if a == 0 and gap > safety_margin:
+                        break
+                    if gap > best:
+                        best = gap
                         choice = a
-                if choice:
-                    last_sign = signs[choice]
-                elif p_actions[0] + unseen[k, 0] < clear_probability:
-                    last_sign = 0.0
-            else:
-                matvec(u_zone[k:k + 1], belief, p_actions)
-                p1 = min(p_actions[0], 1.0 - 1e-12)
-                if p1 / (1.0 - p1) > threshold:
-                    choice = turn_action
-        elif kind == ORACLE and n_obstacles:
-            best = -math.inf
-            ch, sh = math.cos(heading), math.sin(heading)
-            for a in range(n_actions):
-                if a == 0:
-                    k = int(round(error / oracle_step)) + (straight_x.shape[0] - 1) // 2
-                    lx, ly = straight_x[k], straight_y[k]
-                else:
-                    lx, ly = turns_x[a], turns_y[a]
-                gap = math.inf
-                for p in range(lx.size):
-                    px = x + ch * lx[p] - sh * ly[p]
-                    py = y + sh * lx[p] + ch * ly[p]
-                    for i in range(n_obstacles):
-                        d = math.hypot(px - ox[i], py - oy[i]) - oradius[i] - vehicle_radius
-                        if d < gap:
-                            gap = d
-                if a == 0 and gap > safety_margin:
-                    break
-                if gap > best:
-                    best = gap
-                    choice = a
+            onboard.command(choice, heading)
         if choice:
             interventions += 1
-        if action_turn[choice] == 0.0:
-            command = max(-max_turn, min(max_turn, -steering_gain * error))
-        else:
-            command = action_turn[choice] * max_turn
-        frac = (command + max_turn) / (2.0 * max_turn)
-        level = int(round(min(max(frac, 0.0), 1.0) * (n_levels - 1)))
-        command = -max_turn + 2.0 * max_turn * level / (n_levels - 1)
+        command = -max_turn + 2.0 * max_turn * onboard.level / (n_levels - 1)
 
         # 5. the true vehicle (vehicle.step), and contact at every sub-step
         command = min(max(command, -max_turn), max_turn)
@@ -222,7 +295,13 @@ def _episode(
     return outcome, t, path, closest, interventions, pings, detected
 
 
-episode = _kernels._jit(_episode)
-matvec = _kernels._jit(_matvec)
+AVAILABLE = _kernels.AVAILABLE
+"""Whether the compiled loop exists (numba installed and not disabled)."""
 
-AVAILABLE = episode is not None
+matvec = _kernels._jit(_matvec)
+command_level = _kernels._jit(_command_level)
+echo_intensity = _kernels.echo_intensity
+csr_predict = _kernels.csr_predict
+bayes_update = _kernels.bayes_update
+log_likelihood_ratio = _kernels.log_likelihood_ratio
+episode = _kernels._jit(_episode)

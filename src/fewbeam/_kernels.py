@@ -84,8 +84,10 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
 
 
 def _llr(intensity_flat, inv_background_flat, g, const, gather, n_sectors, n_p, n_u, log_q,
-         informative, n_window_others, log_pi, limit):
-    """Per-cell LLR with explaining away; see MeasurementModel.llr_from_intensity.
+         informative, n_window_others, log_pi, limit, out):
+    """Per-cell LLR with explaining away, into ``out`` (n_sectors, n_rings).
+
+    See MeasurementModel.llr_from_intensity.
 
     Laid out for the compiler to vectorize over rings: the taps are gathered
     once per ping, the products run along contiguous rings, and the
@@ -154,7 +156,6 @@ def _llr(intensity_flat, inv_background_flat, g, const, gather, n_sectors, n_p, 
             scaled[sct, n] = e
             total += e
         ring_sum[n] = total
-    out = np.empty((n_sectors, n_rings))
     for n in range(n_rings):
         lo = n - 1 if n > 0 else n
         hi = n + 1 if n < n_rings - 1 else n
@@ -182,16 +183,15 @@ def _llr(intensity_flat, inv_background_flat, g, const, gather, n_sectors, n_p, 
             elif value < -limit:
                 value = -limit
             out[sct, n] = value * informative[n]
-    return out
 
 
-def _bayes_update(belief, llr, limit):
-    """Log-odds update with clamping; see fewbeam.mapping.update.bayes_update.
+def _bayes_update(belief, llr, limit, out):
+    """Log-odds update with clamping, into ``out``; see fewbeam.mapping.update.bayes_update.
 
     In odds: o' = clamp(o·e^{LLR}, e^{−L}, e^{L}), p' = o'/(1 + o'), which is
     logit p' = clamp(logit p + LLR, −L, L) with one exponential per cell.
+    ``out`` may be ``belief`` itself.
     """
-    out = np.empty_like(belief)
     flat_b = belief.ravel()
     flat_l = llr.ravel()
     flat_o = out.ravel()
@@ -204,19 +204,15 @@ def _bayes_update(belief, llr, limit):
         step = min(max(flat_l[i], -2.0 * limit), 2.0 * limit)
         odds = min(max(p / (1.0 - p) * math.exp(step), odds_lo), odds_hi)
         flat_o[i] = odds / (1.0 + odds)
-    return out
 
 
-def _csr_predict(data, indices, indptr, belief_flat, prior_entering):
-    """matrix @ belief + prior·entering for a CSR matrix."""
-    n = indptr.size - 1
-    out = np.empty(n)
-    for i in range(n):
+def _csr_predict(data, indices, indptr, belief_flat, prior_entering, out):
+    """out = matrix @ belief + prior·entering for a CSR matrix (``out`` not ``belief_flat``)."""
+    for i in range(indptr.size - 1):
         acc = prior_entering[i]
         for j in range(indptr[i], indptr[i + 1]):
             acc += data[j] * belief_flat[indices[j]]
         out[i] = acc
-    return out
 
 
 echo_intensity = _jit(_echo_intensity)

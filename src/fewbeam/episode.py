@@ -27,7 +27,6 @@ import numpy as np
 from . import _engine
 from . import vehicle as vehicle_mod
 from .avoidance import (
-    HEADING_ERROR_STEP_RAD,
     AvoidanceConfig,
     ExpectedLossPolicy,
     NeverAvoidPolicy,
@@ -38,9 +37,7 @@ from .avoidance import (
     yaw_rate_command,
 )
 from .mapping import DEFAULT_PRIOR, MeasurementModel, bayes_update, grid_for_sonar
-from .mapping.measurement import LLR_LIMIT
 from .mapping.motion import TransitionOperator, rotation_operator, translation_operator
-from .mapping.update import LOG_ODDS_LIMIT
 from .sonar import ARC_POINTS, Sonar, _strip_share, preset, simulator
 from .vehicle import VehicleConfig
 from .world import Environment, Obstacles, WorldConfig, generate_obstacles
@@ -306,95 +303,55 @@ def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
 
 
 def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> EpisodeResult:
-    args = scenario._compiled.get(policy)
-    if args is None:
-        args = scenario._compiled[policy] = _compiled_arguments(scenario, policy)
-    head, sensing, policy_args = args
+    from .onboard import compiled_onboard
+    onboard = compiled_onboard(scenario, policy)
+    head, sensing = scenario._compiled.get("episode") or scenario._compiled.setdefault(
+        "episode", _compiled_arguments(scenario))
+    oracle = _oracle_arguments(policy)
     if obstacles.count:
         lateral, sag = obstacles.visible_width_points(ARC_POINTS)
         share = _strip_share(obstacles)
     else:
         lateral = sag = np.zeros((0, ARC_POINTS))
         share = np.zeros(0)
-    policy.reset()
     code, t, path, closest, interventions, pings, detected = _engine.episode(
-        *head, obstacles.x_m, obstacles.y_m, obstacles.radius_m, lateral, sag, share,
-        *sensing, *policy_args, sensor_rng, motion_rng)
+        onboard, *head, obstacles.x_m, obstacles.y_m, obstacles.radius_m, lateral, sag, share,
+        *sensing, *oracle, sensor_rng, motion_rng)
     return EpisodeResult(OUTCOMES[code], t, path, closest, interventions, pings, detected)
 
 
-def _compiled_arguments(scenario: Scenario, policy: Policy) -> tuple:
-    """The constant arguments of the compiled loop for one (scenario, policy), as plain arrays.
-
-    Dummy arrays of the right rank stand in for what a policy does not use,
-    so that every policy shares one compiled specialisation.
-    """
+def _compiled_arguments(scenario: Scenario) -> tuple:
+    """The compiled loop's constants of a scenario (world, vehicle, simulator, grid) as arrays."""
     world, v = scenario.world, scenario.vehicle
     pose = world.start
     head = (np.array([pose.x_m, pose.y_m, pose.heading_rad], dtype=float), float(world.length_m),
             float(world.width_m), float(scenario.time_limit_s),
             float(scenario.sonar.ping_interval_s), int(v.substeps_per_ping), float(v.surge_m_s),
             float(v.surge_bias_m_s), float(v.surge_noise_m_s), float(v.yaw_rate_bias_rad_s),
-            float(v.yaw_rate_noise_rad_s), float(v.max_turn_rate_rad_s), float(v.radius_m))
-    sim, grid, mm = scenario.simulator, scenario.grid, scenario.measurement
-    operators = [scenario.operator(level) for level in range(YAW_LEVELS)]
-    offsets = np.cumsum([0] + [op.matrix.nnz for op in operators])
-    indptr = np.stack([op.matrix.indptr + offset
-                       for op, offset in zip(operators, offsets[:-1], strict=True)])
-    n_sectors, n_p, n_u = mm._shape
-    sensing = (bool(policy.needs_sonar), sim.sonar.target_fluctuation == "rayleigh",
+            float(v.yaw_rate_noise_rad_s), float(v.radius_m))
+    sim, grid = scenario.simulator, scenario.grid
+    sensing = (sim.sonar.target_fluctuation == "rayleigh",
                np.ascontiguousarray(sim.background, dtype=float),
                np.ascontiguousarray(sim._amplitude_scale, dtype=float), sim._h_gain_sl,
                float(sim._az_origin), float(sim._az_step), float(sim._absorption_per_m),
                float(sim.bin_edges_m[0]), float(sim.bin_length_m),
                int(sim.sonar.samples_per_resolution),
-               np.ascontiguousarray(scenario.initial_belief(), dtype=float),
                np.ascontiguousarray(grid.sector_edges_rad[:, 0], dtype=float),
                np.ascontiguousarray(grid.sector_edges_rad[:, 1], dtype=float),
-               float(grid.cell_length_m),
-               np.concatenate([op.matrix.data for op in operators]),
-               np.concatenate([op.matrix.indices for op in operators]).astype(np.int32),
-               indptr.astype(np.int64),
-               np.stack([op._prior_entering for op in operators]),
-               mm._inv_background_flat, mm._g, mm._const, mm._gather, n_p, n_u,
-               float(mm._log_q), mm._informative_mask, mm._n_window_others, float(mm._log_pi),
-               float(LLR_LIMIT), float(LOG_ODDS_LIMIT))
-    return head, sensing, _policy_arguments(scenario, policy)
+               float(grid.cell_length_m))
+    return head, sensing
 
 
-def _policy_arguments(scenario: Scenario, policy: Policy) -> tuple:
-    cfg, table = scenario.avoidance, scenario.trajectories
-    none1, none2, none3 = np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1, 1))
-    kind = {NeverAvoidPolicy: _engine.NEVER, ExpectedLossPolicy: _engine.EXPECTED_LOSS,
-            SingleBeamReactionPolicy: _engine.SINGLE_BEAM, OraclePolicy: _engine.ORACLE}.get(
-                type(policy))
-    if kind is None:
-        raise TypeError(f"the compiled loop does not know {type(policy).__name__}; "
-                        "run it with compiled=False")
-    q, deviation, unseen, signs = none3, none2, none2, none1
-    u_zone, threshold, turn_action = none2, 0.0, 0
-    straight_x = straight_y = turns_x = turns_y = none2
-    if kind == _engine.EXPECTED_LOSS:
-        q = policy._q_by_error
-        deviation = np.ascontiguousarray(np.array(policy._deviation_by_error, dtype=float))
-        unseen = np.ascontiguousarray(np.array(policy._unseen_by_error, dtype=float))
-        signs = np.array(policy._sign_list, dtype=float)
-    elif kind == _engine.SINGLE_BEAM:
-        u_zone = np.ascontiguousarray(policy._u, dtype=float)
-        threshold, turn_action = float(cfg.reaction_threshold), int(policy._turn)
-    elif kind == _engine.ORACLE:
-        straight_x, straight_y = (np.ascontiguousarray(a, dtype=float) for a in policy._straight)
-        steps = straight_x.shape[1]
-        turns_x, turns_y = np.zeros((len(policy.actions), steps)), np.zeros(
-            (len(policy.actions), steps))
-        for i, (tx, ty) in policy._turns.items():
-            turns_x[i], turns_y[i] = tx, ty
-    return (kind, np.array([a.turn for a in policy.actions], dtype=float),
-            float(cfg.steering_gain_per_s), YAW_LEVELS, HEADING_ERROR_STEP_RAD,
-            int(table.errors_rad.size), np.ascontiguousarray(q, dtype=float), deviation, unseen,
-            signs, float(cfg.collision_cost), float(cfg.reversal_cost),
-            float(cfg.clear_probability), u_zone, threshold, turn_action, straight_x,
-            straight_y, turns_x, turns_y, float(cfg.safety_margin_m),
+def _oracle_arguments(policy: Policy) -> tuple:
+    """The oracle's tabulated paths (straight per heading error, one per turn), or dummies."""
+    dummy = np.zeros((1, 1))
+    if not isinstance(policy, OraclePolicy):
+        return dummy, dummy, dummy, dummy, 0.0, 1.0
+    straight_x, straight_y = (np.ascontiguousarray(a, dtype=float) for a in policy._straight)
+    turns_x, turns_y = (np.zeros((len(policy.actions), straight_x.shape[1])) for _ in range(2))
+    for i, (tx, ty) in policy._turns.items():
+        turns_x[i], turns_y[i] = tx, ty
+    return (straight_x, straight_y, turns_x, turns_y, float(policy.config.safety_margin_m),
             float(OraclePolicy._ERROR_STEP_RAD))
 
 

@@ -155,6 +155,14 @@ class MeasurementModel:
         self._n_window_others = (n_window - 1).astype(float)
         self._log_pi = math.log(grid.prior)
 
+    @property
+    def kernel_arguments(self) -> tuple:
+        """The constant arguments of the compiled kernel after the ping (for fused loops)."""
+        n_sectors, n_p, n_u = self._shape
+        return (self._inv_background_flat, self._g, self._const, self._gather, n_sectors, n_p,
+                n_u, self._log_q, self._informative_mask, self._n_window_others, self._log_pi,
+                LLR_LIMIT)
+
     def log_likelihood_ratio(self, level_db: np.ndarray) -> np.ndarray:
         """LLR = ln p(z | occupied) − ln p(z | empty) for every cell, shape grid.shape.
 
@@ -172,11 +180,10 @@ class MeasurementModel:
             raise ValueError(f"ping shape {intensity.shape} does not match the sonar's "
                              f"{self._inv_background.shape} (beams, bins)")
         if _kernels.AVAILABLE:
-            n_sectors, n_p, n_u = self._shape
-            return _kernels.log_likelihood_ratio(
-                np.ascontiguousarray(intensity, dtype=float).ravel(), self._inv_background_flat,
-                self._g, self._const, self._gather, n_sectors, n_p, n_u, self._log_q,
-                self._informative_mask, self._n_window_others, self._log_pi, LLR_LIMIT)
+            out = np.empty(self.grid.shape)
+            _kernels.log_likelihood_ratio(np.ascontiguousarray(intensity, dtype=float).ravel(),
+                                          *self.kernel_arguments, out)
+            return out
         return self.llr_from_intensity_numpy(intensity)
 
     def llr_from_intensity_numpy(self, intensity: np.ndarray) -> np.ndarray:

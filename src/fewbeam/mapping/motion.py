@@ -473,9 +473,11 @@ class TransitionOperator:
                              f"{self.shape}")
         if _kernels.AVAILABLE:
             m = self.matrix
-            return _kernels.csr_predict(m.data, m.indices, m.indptr,
-                                        np.ascontiguousarray(belief, dtype=float).ravel(),
-                                        self._prior_entering).reshape(self.shape)
+            out = np.empty(self.matrix.shape[0])
+            _kernels.csr_predict(m.data, m.indices, m.indptr,
+                                 np.ascontiguousarray(belief, dtype=float).ravel(),
+                                 self._prior_entering, out)
+            return out.reshape(self.shape)
         return self.predict_numpy(belief)
 
     def predict_numpy(self, belief: np.ndarray) -> np.ndarray:

@@ -35,8 +35,10 @@ def bayes_update(belief: np.ndarray, llr: np.ndarray) -> np.ndarray:
     True
     """
     if _kernels.AVAILABLE:
-        return _kernels.bayes_update(np.ascontiguousarray(belief, dtype=float),
-                                     np.ascontiguousarray(llr, dtype=float), LOG_ODDS_LIMIT)
+        belief = np.ascontiguousarray(belief, dtype=float)
+        out = np.empty_like(belief)
+        _kernels.bayes_update(belief, np.ascontiguousarray(llr, dtype=float), LOG_ODDS_LIMIT, out)
+        return out
     return bayes_update_numpy(belief, llr)
 
 

@@ -1,0 +1,240 @@
+"""Fast compiled per-cell LLR of one ping, for fusing into bigger compiled loops.
+
+Computes the same quantity as
+:meth:`fewbeam.mapping.measurement.MeasurementModel.llr_from_intensity_numpy`
+(quadrature log-likelihood ratios, log-sum-exp over the quadrature, explaining
+away across rings i−1..i+1, clamp, informative mask) in ~10 µs instead of
+~130 µs for the three-beam preset.  Three things make the difference:
+
+* layouts built once by :func:`prepare`, padded so that every inner loop runs
+  along contiguous rings with no remainder and the products are blocked four
+  rows × three taps, which keeps the taps in registers (the loads, not the
+  multiplies, limit a multiply-accumulate on Zen-class cores);
+* branch-free float32 ``exp`` and ``log`` (:func:`exp_f32`, :func:`log_f32`)
+  that the compiler inlines and vectorizes, where the library calls stay scalar;
+* the explaining-away denominator ln(1 + π e^M·others) taken with one
+  logarithm per cell, from per-ring factors.
+
+The products accumulate in float64 as in the reference: float32 weights or
+sums lose ~1e-3 where a strong echo meets weights close to one.  Every
+exponential is of an argument clamped to ±80, where the reference would
+underflow to zero or overflow; that changes only values whose magnitude is
+beyond ~75 and which the ±``LLR_LIMIT`` clamp (50) maps to the same output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._kernels import AVAILABLE, numba
+from .mapping.measurement import LLR_LIMIT, MeasurementModel
+
+__all__ = ["AVAILABLE", "exp_f32", "log_f32", "llr_fast", "llr_fast_jit", "prepare"]
+
+_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
+"""fastmath without ``reassoc``: reassociation would fold the two-constant
+range reductions of exp_f32 and log_f32 into one and cost four digits."""
+
+_ROWS = 4
+"""Rows (sector × bearing quadrature points) per block of the product."""
+
+_TAPS = 3
+"""Taps (beam × bin) per block of the product."""
+
+_LANES = 8
+"""Ring padding: one float32 AVX vector."""
+
+_BIG_SHIFT = 40.0
+"""Above this window maximum M the denominator is taken as M + ln π + ln(e^−M/π + others)
+rather than ln(1 + π e^M·others), so that no factor overflows float32."""
+
+
+def _jitable(fn):
+    """Callable from Python as is, and inlined (with the caller's fastmath) into numba code."""
+    if numba is None:
+        return fn
+    return numba.extending.register_jitable(inline="always")(fn)
+
+
+@_jitable
+def exp_f32(x):
+    """e^x of a float32 ``x`` clamped to [−80, 80], relative error < 2e-7.
+
+    Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
+    1.5·2^23 trick so that its bits give 2^k by one shift; e^r is a degree-6
+    minimax polynomial (4e-9).
+    """
+    x = min(max(x, np.float32(-80.0)), np.float32(80.0))
+    t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
+    k = t - np.float32(12583039.0)
+    r = x - k * np.float32(0.693359375)
+    r = r + k * np.float32(2.12194440e-4)                             # ln2 = 0.693359375 − 2.12e-4
+    q = ((((np.float32(0.00138797) * r + np.float32(0.00836873)) * r
+           + np.float32(0.04166723)) * r + np.float32(0.16666521)) * r
+         + np.float32(0.49999998))
+    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)        # bits of k + 127 → 2^k
+    return (q * (r * r) + r + np.float32(1.0)) * scale
+
+
+@_jitable
+def log_f32(y):
+    """ln y of a positive normal float32 ``y``, absolute error < 1e-7 · max(1, |ln y|).
+
+    Exponent and mantissa from the bits, mantissa folded into [√½, √2), and
+    the Cephes ``logf`` polynomial in m − 1.
+    """
+    bits = np.float32(y).view(np.int32)
+    mantissa = np.int32((bits & np.int32(0x007FFFFF)) | np.int32(0x3F000000)).view(np.float32)
+    exponent = np.float32(np.int32(bits >> 23)) - np.float32(126.0)   # y = m·2^e, m ∈ [½, 1)
+    small = np.float32(mantissa < np.float32(0.70710678))             # branch-free select
+    exponent = exponent - small
+    x = mantissa * (np.float32(1.0) + small) - np.float32(1.0)
+    z = x * x
+    p = ((((((((np.float32(7.0376836292e-2) * x - np.float32(1.1514610310e-1)) * x
+               + np.float32(1.1676998740e-1)) * x - np.float32(1.2420140846e-1)) * x
+             + np.float32(1.4249322787e-1)) * x - np.float32(1.6668057665e-1)) * x
+           + np.float32(2.0000714765e-1)) * x - np.float32(2.4999993993e-1)) * x
+         + np.float32(3.3333331174e-1))
+    y = p * x * z - exponent * np.float32(2.12194440e-4) - np.float32(0.5) * z
+    return x + y + exponent * np.float32(0.693359375)
+
+
+def llr_fast(intensity, out, g, const, gather, inv_background, ring_params, x, taps, ell, cells,
+             rings, n_p, log_q, log_pi, limit):
+    """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
+
+    ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
+    ``out`` receives the LLR, shape (n_sectors, n_rings), nats.  All the other
+    arguments come from :func:`prepare` (``x`` to ``rings`` are scratch); the
+    call allocates nothing.
+    """
+    n_sectors, n_rings = out.shape
+    n_u, n_rows, n_taps, n_pad = g.shape
+    n_bins = intensity.shape[1]
+    for b in range(intensity.shape[0]):
+        for k in range(n_bins):
+            x[b * n_bins + k] = intensity[b, k] * inv_background[b * n_bins + k]
+    for u in range(n_u):
+        for t in range(n_taps):
+            for n in range(n_pad):
+                taps[u, t, n] = x[gather[u, t, n]]
+
+    # ℓ = const + Σ_taps g·x: per block of rows and taps, three taps stay in registers
+    for u in range(n_u):
+        for r in range(0, n_rows, _ROWS):
+            for t in range(0, n_taps, _TAPS):
+                src = const if t == 0 else ell
+                for n in range(n_pad):
+                    x0 = taps[u, t, n]
+                    x1 = taps[u, t + 1, n]
+                    x2 = taps[u, t + 2, n]
+                    for i in range(_ROWS):
+                        ell[u, r + i, n] = (src[u, r + i, n] + g[u, r + i, t, n] * x0
+                                            + g[u, r + i, t + 1, n] * x1
+                                            + g[u, r + i, t + 2, n] * x2)
+
+    # Λ = peak + ln Σ_q e^{ℓ_q − peak} − ln Q, then P = max(Λ, 0); per ring its max and Σ e^{P − max}
+    own = cells[0]
+    scaled = cells[1]
+    peak = rings[0]
+    total = rings[1]
+    for s in range(n_sectors):
+        for n in range(n_pad):
+            peak[n] = ell[0, s * n_p, n]
+        for u in range(n_u):
+            for p in range(n_p):
+                for n in range(n_pad):
+                    peak[n] = max(peak[n], ell[u, s * n_p + p, n])
+        for n in range(n_pad):
+            total[n] = 0.0
+        for u in range(n_u):
+            for p in range(n_p):
+                for n in range(n_pad):
+                    total[n] += exp_f32(np.float32(ell[u, s * n_p + p, n] - peak[n]))
+        for n in range(n_pad):
+            own[s, n] = peak[n] + log_f32(np.float32(total[n])) - log_q
+    # ring_max and ring_sum live at index n + 1, with zeros for the missing rings at both ends
+    ring_max = rings[2]
+    ring_sum = rings[3]
+    valid = ring_params[2]
+    for n in range(n_pad):
+        m = 0.0
+        for s in range(n_sectors):
+            m = max(m, own[s, n])
+        ring_max[n + 1] = m
+        ring_sum[n + 1] = 0.0
+    for s in range(n_sectors):
+        for n in range(n_pad):
+            e = exp_f32(np.float32(max(own[s, n], 0.0) - ring_max[n + 1]))
+            scaled[s, n] = e
+            ring_sum[n + 1] += e * valid[n]
+    ring_max[0] = 0.0
+    ring_sum[0] = 0.0
+    ring_max[n_pad + 1] = 0.0
+    ring_sum[n_pad + 1] = 0.0
+
+    # Explaining away: others = Σ_{k≠c} e^{P_k − M} − (|W| − 1)·e^{−M} over the window's
+    # shift M, and ln(1 + π e^M·others) = a + ln(b + c·others) with a, b, c per ring
+    n_window_others = ring_params[0]
+    informative = ring_params[1]
+    pi = math.exp(log_pi)
+    for n in range(n_rings):
+        shift = max(max(ring_max[n], ring_max[n + 1]), ring_max[n + 2])
+        e_lo = exp_f32(np.float32(ring_max[n] - shift))
+        e_here = exp_f32(np.float32(ring_max[n + 1] - shift))
+        e_hi = exp_f32(np.float32(ring_max[n + 2] - shift))
+        e_minus = exp_f32(np.float32(-shift))
+        big = shift > _BIG_SHIFT
+        e_plus = exp_f32(np.float32(min(shift, _BIG_SHIFT)))
+        window = ring_sum[n] * e_lo + ring_sum[n + 1] * e_here + ring_sum[n + 2] * e_hi
+        minus_ones = n_window_others[n] * e_minus
+        a = shift + log_pi if big else 0.0
+        b = e_minus / pi if big else 1.0
+        c = 1.0 if big else pi * e_plus
+        for s in range(n_sectors):
+            others = max(window - scaled[s, n] * e_here - minus_ones, 0.0)
+            value = own[s, n] - (a + log_f32(np.float32(b + c * others)))
+            out[s, n] = min(max(value, -limit), limit) * informative[n]
+
+
+def prepare(model: MeasurementModel) -> tuple:
+    """The arguments of :func:`llr_fast` after (intensity, out), built once per model.
+
+    Rows (sector × bearing point) are padded to a multiple of four, taps to a
+    multiple of three and rings to a multiple of eight, with zero weights and
+    gathers of bin 0, so the blocked loops need no remainders; the window sums
+    see the padded rings as absent.
+    """
+    n_sectors, n_p, n_u = model._shape
+    g = model._g
+    n_taps, n_rings = g.shape[1], g.shape[2]
+    n_rows = n_sectors * n_p
+    rows_pad = -(-n_rows // _ROWS) * _ROWS
+    taps_pad = -(-n_taps // _TAPS) * _TAPS
+    n_pad = -(-n_rings // _LANES) * _LANES
+    # model rows are ((s·P + p)·U + u); here (u, s·P + p)
+    g_fast = np.zeros((n_u, rows_pad, taps_pad, n_pad))
+    g_fast[:, :n_rows, :n_taps, :n_rings] = g.reshape(n_rows, n_u, n_taps, n_rings).transpose(1, 0, 2, 3)
+    const = np.zeros((n_u, rows_pad, n_pad))
+    const[:, :n_rows, :n_rings] = (model._const.reshape(n_sectors, n_p, n_u, n_rings)
+                                   .transpose(2, 0, 1, 3).reshape(n_u, n_rows, n_rings))
+    gather = np.zeros((n_u, taps_pad, n_pad), dtype=np.intp)
+    gather[:, :n_taps, :n_rings] = model._gather
+    ring_params = np.zeros((3, n_pad))
+    ring_params[0, :n_rings] = model._n_window_others
+    ring_params[1, :n_rings] = model._informative_mask
+    ring_params[2, :n_rings] = 1.0
+    x = np.empty(model._inv_background_flat.size)
+    taps = np.empty((n_u, taps_pad, n_pad))
+    ell = np.empty((n_u, rows_pad, n_pad))
+    cells = np.empty((2, n_sectors, n_pad))
+    rings = np.empty((4, n_pad + 2))
+    return (g_fast, const, gather, model._inv_background_flat, ring_params, x, taps, ell, cells, rings, n_p,
+            model._log_q, model._log_pi, LLR_LIMIT)
+
+
+llr_fast_jit = (None if numba is None
+                else numba.njit(cache=False, fastmath=_FASTMATH, nogil=True)(llr_fast))
+"""Compiled :func:`llr_fast` (None without numba or with FEWBEAM_PURE_NUMPY set)."""

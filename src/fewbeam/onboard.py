@@ -1,0 +1,172 @@
+"""The vehicle's own software: one call per ping turns a ping into a yaw-rate command.
+
+:class:`OnboardSystem` is what would run on the vehicle's computer — predict
+the local map with the yaw rate last commanded (motion model), update it with
+the new ping (measurement model, Bayes), choose an action (the policy) and
+record the command that executes it — for one :class:`~fewbeam.episode.Scenario`
+and one sonar policy.  It knows only what the vehicle knows: the ping and its
+own heading estimate.
+
+With numba installed the step is one compiled call (:mod:`fewbeam._engine`);
+otherwise it runs the pure-NumPy functions.  Both give the same decisions.
+
+>>> from fewbeam.episode import Scenario
+>>> from fewbeam.sonar import preset
+>>> sc = Scenario.build(preset("three"))
+>>> onboard = OnboardSystem(sc, sc.policy("auto"))
+>>> ping = sc.simulator.ping(sc.world.start, sc.obstacles(0), np.random.default_rng(0))
+>>> onboard.step(ping.intensity, 0.0)        # nothing near yet: straight on
+0
+>>> onboard.belief.shape == sc.grid.shape
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _engine
+from .avoidance import (
+    HEADING_ERROR_STEP_RAD,
+    ExpectedLossPolicy,
+    NeverAvoidPolicy,
+    OraclePolicy,
+    Policy,
+    SingleBeamReactionPolicy,
+    yaw_rate_command,
+)
+from .mapping import bayes_update
+from .mapping.update import LOG_ODDS_LIMIT
+from .world import Pose
+
+
+class OnboardSystem:
+    """Predict, update and decide, once per ping, for one scenario and one sonar policy.
+
+    Parameters
+    ----------
+    scenario : the :class:`~fewbeam.episode.Scenario` (grid, models, tables).
+    policy : a policy of that scenario that uses the sonar
+        (``scenario.policy("auto")``, ``"expected-loss"``, ``"single-beam-reaction"``).
+    compiled : use the compiled step (needs numba); None: when available.
+    """
+
+    def __init__(self, scenario, policy: Policy, *, compiled: bool | None = None):
+        if not policy.needs_sonar:
+            raise ValueError(f"policy {policy.name!r} uses no sonar: it has no onboard step")
+        if compiled is None:
+            compiled = _engine.AVAILABLE
+        if compiled and not _engine.AVAILABLE:
+            raise RuntimeError("the compiled onboard step needs numba: "
+                               "pip install \"fewbeam[fast]\"")
+        self.scenario = scenario
+        self.policy = policy
+        self.compiled = bool(compiled)
+        self._system = compiled_onboard(scenario, policy) if compiled else None
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial belief, with no command executed yet."""
+        if self._system is not None:
+            self._system.reset()
+        else:
+            self._belief = self.scenario.initial_belief()
+            self._level = None
+            self.policy.reset()
+
+    @property
+    def belief(self) -> np.ndarray:
+        """Occupancy probability per cell, shape (n_sectors, n_rings) (a view when compiled)."""
+        return self._system.belief if self._system is not None else self._belief
+
+    @property
+    def yaw_rate_command_rad_s(self) -> float | None:
+        """The yaw rate commanded by the last step (quantised), rad/s; None before the first."""
+        level = self._system.level if self._system is not None else self._level
+        if level is None or level < 0:
+            return None
+        return self.scenario.level_yaw_rate(level)
+
+    def step(self, intensity: np.ndarray, heading_rad: float) -> int:
+        """One ping: returns the index of the chosen action in ``policy.actions``.
+
+        ``intensity`` is the ping's received intensity per beam and bin,
+        shape (n_beams, n_bins), µPa²; ``heading_rad`` the vehicle's heading
+        estimate (the goal is along +x).
+        """
+        if self._system is not None:
+            return self._system.step(np.ascontiguousarray(intensity, dtype=float).ravel(),
+                                     float(heading_rad))
+        sc = self.scenario
+        belief = self._belief
+        if self._level is not None:
+            belief = sc.operator(self._level).predict(belief)
+        self._belief = bayes_update(belief, sc.measurement.llr_from_intensity(intensity))
+        pose = Pose(0.0, 0.0, float(heading_rad))
+        decision = self.policy.decide(belief=self._belief, pose=pose, obstacles=None)
+        command = yaw_rate_command(self.policy.actions[decision.action], heading_rad,
+                                   sc.avoidance, sc.vehicle.max_turn_rate_rad_s)
+        self._level = sc.yaw_level(command)
+        return decision.action
+
+
+def compiled_onboard(scenario, policy: Policy):
+    """The compiled onboard object of (scenario, policy), built once and cached on the scenario."""
+    system = scenario._compiled.get(policy)
+    if system is None:
+        motion = _motion_arguments(scenario)
+        measurement = scenario.measurement.kernel_arguments
+        arguments = policy_arguments(scenario, policy)
+        initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
+        cls = _engine.onboard_class(motion, measurement, arguments, initial)
+        system = scenario._compiled[policy] = cls(motion, measurement, arguments, initial,
+                                                  float(LOG_ODDS_LIMIT))
+    return system
+
+
+def _motion_arguments(scenario) -> tuple:
+    """The transition operators of every yaw level, stacked into one CSR structure."""
+    from .episode import YAW_LEVELS
+    operators = [scenario.operator(level) for level in range(YAW_LEVELS)]
+    offsets = np.cumsum([0] + [op.matrix.nnz for op in operators])
+    indptr = np.stack([op.matrix.indptr.astype(np.int64) + offset
+                       for op, offset in zip(operators, offsets[:-1], strict=True)])
+    return (np.concatenate([op.matrix.data for op in operators]),
+            np.concatenate([op.matrix.indices for op in operators]).astype(np.int32),
+            indptr, np.stack([op._prior_entering for op in operators]))
+
+
+def policy_arguments(scenario, policy: Policy) -> tuple:
+    """A policy's constants as the compiled loop's tuple (see ``_engine._Onboard``).
+
+    Dummy arrays of the right rank stand in for what a policy does not use,
+    so that all policies share one compiled specialisation.
+    """
+    from .episode import YAW_LEVELS
+    cfg, table, v = scenario.avoidance, scenario.trajectories, scenario.vehicle
+    kind = {NeverAvoidPolicy: _engine.NEVER, ExpectedLossPolicy: _engine.EXPECTED_LOSS,
+            SingleBeamReactionPolicy: _engine.SINGLE_BEAM, OraclePolicy: _engine.ORACLE}.get(
+                type(policy))
+    if kind is None:
+        raise TypeError(f"the compiled loop does not know {type(policy).__name__}; "
+                        "run it with compiled=False")
+    n_actions = len(policy.actions)
+    q = np.zeros((1, n_actions, 1))
+    deviation = unseen = np.zeros((1, n_actions))
+    signs = np.zeros(n_actions)
+    u_zone, threshold, turn_action = np.zeros((1, 1)), 0.0, 0
+    if kind == _engine.EXPECTED_LOSS:
+        q = policy._q_by_error
+        deviation = np.array(policy._deviation_by_error, dtype=float)
+        unseen = np.array(policy._unseen_by_error, dtype=float)
+        signs = np.array(policy._sign_list, dtype=float)
+    elif kind == _engine.SINGLE_BEAM:
+        u_zone = policy._u
+        threshold, turn_action = float(cfg.reaction_threshold), int(policy._turn)
+    return (kind, np.array([a.turn for a in policy.actions], dtype=float),
+            float(cfg.steering_gain_per_s), YAW_LEVELS, float(v.max_turn_rate_rad_s),
+            HEADING_ERROR_STEP_RAD, int(table.errors_rad.size),
+            np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(deviation),
+            np.ascontiguousarray(unseen), signs, float(cfg.collision_cost),
+            float(cfg.reversal_cost), float(cfg.clear_probability),
+            np.ascontiguousarray(u_zone, dtype=float), threshold, turn_action)

@@ -1,0 +1,55 @@
+"""The onboard system: compiled and NumPy steps agree, and it behaves as a vehicle's software."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fewbeam import _engine
+from fewbeam.episode import Scenario
+from fewbeam.onboard import OnboardSystem
+from fewbeam.sonar import preset
+from fewbeam.world import Obstacles, Pose
+
+
+@pytest.fixture(scope="module", params=["single", "three"])
+def scenario(request):
+    return Scenario.build(preset(request.param))
+
+
+def pings_approaching(sc, n=40, seed=0):
+    """Pings of a vehicle driving straight at an obstacle 60 m ahead."""
+    obstacles = Obstacles([60.0], [sc.world.start.y_m], 2.0, sc.target_strength_db)
+    rng = np.random.default_rng(seed)
+    step = sc.vehicle.surge_m_s * sc.sonar.ping_interval_s
+    return [sc.simulator.ping(Pose(k * step, sc.world.start.y_m, 0.0), obstacles, rng).intensity
+            for k in range(n)]
+
+
+def test_the_step_turns_away_from_an_obstacle_ahead_and_reset_forgets(scenario):
+    onboard = OnboardSystem(scenario, scenario.policy("auto"))
+    actions = [onboard.step(ping, 0.0) for ping in pings_approaching(scenario)]
+    assert actions[0] == 0 and any(a != 0 for a in actions)
+    assert onboard.yaw_rate_command_rad_s is not None
+    assert np.all((onboard.belief > 0.0) & (onboard.belief < 1.0))
+    assert onboard.belief.max() > 0.9
+    onboard.reset()
+    np.testing.assert_array_equal(onboard.belief, scenario.initial_belief())
+    assert onboard.yaw_rate_command_rad_s is None
+
+
+@pytest.mark.skipif(not _engine.AVAILABLE, reason="numba not installed: NumPy step only")
+def test_compiled_and_numpy_steps_agree(scenario):
+    fast = OnboardSystem(scenario, scenario.policy("auto"), compiled=True)
+    slow = OnboardSystem(scenario, scenario.policy("auto"), compiled=False)
+    for k, ping in enumerate(pings_approaching(scenario, seed=1)):
+        heading = 0.05 * np.sin(0.3 * k)
+        assert fast.step(ping, heading) == slow.step(ping, heading)
+        np.testing.assert_allclose(fast.belief, slow.belief, rtol=1e-6, atol=1e-9)
+        assert fast.yaw_rate_command_rad_s == slow.yaw_rate_command_rad_s
+
+
+def test_policies_without_sonar_have_no_onboard_step(scenario):
+    for name in ("oracle", "never-avoid"):
+        with pytest.raises(ValueError, match="uses no sonar"):
+            OnboardSystem(scenario, scenario.policy(name))
