@@ -53,8 +53,9 @@ def _command_level(choice, heading, action_turn, steering_gain, max_turn, n_leve
 class _Onboard:
     """Compiled onboard system: belief, last command, encounter side; see onboard.OnboardSystem.
 
-    ``motion`` = (data, indices, indptr per level, prior·entering per level) of
-    the stacked CSR transition operators; ``measurement`` = the LLR kernel's
+    ``motion`` = (translation bands, their destination and source sectors
+    and ring offsets, rotation block per yaw level, prior·entering per level)
+    (see motion.translation_bands); ``measurement`` = the LLR kernel's
     constant arguments; ``policy`` = (kind, action turns, steering gain, yaw
     levels, max turn rate, heading-error step, number of errors, q per error,
     deviation, unseen, signs, C1, reversal cost, clear probability, reaction
@@ -83,11 +84,11 @@ class _Onboard:
 
     def update(self, intensity_flat):
         """Predict with the last command (if any), then the Bayes update with one ping."""
-        data, indices, indptr, prior_entering = self.motion
+        bands, dst, src, offset, rotation, prior_entering = self.motion
         source = self.belief
         if self.level >= 0:
-            csr_predict(data, indices, indptr[self.level], self.belief.ravel(),
-                        prior_entering[self.level], self.predicted.ravel())
+            factored_predict(bands, dst, src, offset, rotation[self.level], self.belief,
+                             prior_entering[self.level], self.llr, self.predicted)  # llr: scratch
             source = self.predicted
         log_likelihood_ratio(intensity_flat, *self.measurement, self.llr)
         bayes_update(source, self.llr, self.log_odds_limit, self.belief)
@@ -301,7 +302,7 @@ AVAILABLE = _kernels.AVAILABLE
 matvec = _kernels._jit(_matvec)
 command_level = _kernels._jit(_command_level)
 echo_intensity = _kernels.echo_intensity
-csr_predict = _kernels.csr_predict
+factored_predict = _kernels.factored_predict
 bayes_update = _kernels.bayes_update
 log_likelihood_ratio = _kernels.log_likelihood_ratio
 episode = _kernels._jit(_episode)

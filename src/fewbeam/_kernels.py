@@ -215,8 +215,38 @@ def _csr_predict(data, indices, indptr, belief_flat, prior_entering, out):
         out[i] = acc
 
 
+def _factored_predict(bands, dst, src, offset, rotation, belief, prior_entering, scratch, out):
+    """out = kron(R, I)·(T·belief) + prior·entering, T as bands (motion.translation_bands).
+
+    ``belief``, ``prior_entering``, ``scratch`` and ``out`` are (n_sectors,
+    n_rings); ``out`` and ``scratch`` must not be ``belief``.
+    """
+    n_pairs, width, n = bands.shape
+    n_sectors = rotation.shape[0]
+    scratch[:] = 0.0
+    for p in range(n_pairs):          # contiguous 1-D slices: the loops vectorise
+        acc = scratch[dst[p]]
+        row = belief[src[p]]
+        for w in range(width):
+            shift = offset[p] + w
+            lo, hi = max(0, -shift), min(n, n - shift)
+            a, band, source = acc[lo:hi], bands[p, w, lo:hi], row[lo + shift:hi + shift]
+            for i in range(hi - lo):
+                a[i] += band[i] * source[i]
+    for d in range(n_sectors):
+        row = out[d]
+        row[:] = prior_entering[d]
+        for s in range(n_sectors):
+            r = rotation[d, s]
+            if r != 0.0:
+                moved = scratch[s]
+                for i in range(n):
+                    row[i] += r * moved[i]
+
+
 echo_intensity = _jit(_echo_intensity)
 # fastmath lets the compiler vectorize the ring loops; the inputs hold no NaN or inf
 log_likelihood_ratio = _jit(_llr, fastmath=True)
 bayes_update = _jit(_bayes_update, fastmath=True)
 csr_predict = _jit(_csr_predict)
+factored_predict = _jit(_factored_predict)

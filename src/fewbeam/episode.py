@@ -37,7 +37,7 @@ from .avoidance import (
     yaw_rate_command,
 )
 from .mapping import DEFAULT_PRIOR, MeasurementModel, bayes_update, grid_for_sonar
-from .mapping.motion import TransitionOperator, rotation_operator, translation_operator
+from .mapping.motion import TransitionOperator, sector_rotation, translation_operator
 from .sonar import ARC_POINTS, Sonar, _strip_share, preset, simulator
 from .vehicle import VehicleConfig
 from .world import Environment, Obstacles, WorldConfig, generate_obstacles
@@ -142,14 +142,11 @@ class Scenario:
         """Transition operator for one quantised yaw-rate level (built on first use)."""
         op = self._operators.get(level)
         if op is None:
-            rotation = rotation_operator(self.grid, self.sonar.ping_interval_s,
-                                         self.level_yaw_rate(level),
-                                         self.vehicle.assumed_yaw_rate_std_rad_s)
-            matrix = (rotation @ self._translation).tocsr()
-            matrix.sum_duplicates()
-            matrix.sort_indices()
-            entering = np.clip(1.0 - np.asarray(matrix.sum(axis=1)).ravel(), 0.0, 1.0)
-            op = TransitionOperator(matrix, entering, self.grid.prior, self.grid.shape)
+            rotation = sector_rotation(self.grid, self.sonar.ping_interval_s,
+                                       self.level_yaw_rate(level),
+                                       self.vehicle.assumed_yaw_rate_std_rad_s)
+            op = TransitionOperator.from_factors(rotation, self._translation, self.grid.prior,
+                                                 self.grid.shape)
             self._operators[level] = op
         return op
 

@@ -125,15 +125,12 @@ def compiled_onboard(scenario, policy: Policy):
 
 
 def _motion_arguments(scenario) -> tuple:
-    """The transition operators of every yaw level, stacked into one CSR structure."""
+    """The motion model of every yaw level: the banded translation and a rotation per level."""
     from .episode import YAW_LEVELS
     operators = [scenario.operator(level) for level in range(YAW_LEVELS)]
-    offsets = np.cumsum([0] + [op.matrix.nnz for op in operators])
-    indptr = np.stack([op.matrix.indptr.astype(np.int64) + offset
-                       for op, offset in zip(operators, offsets[:-1], strict=True)])
-    return (np.concatenate([op.matrix.data for op in operators]),
-            np.concatenate([op.matrix.indices for op in operators]).astype(np.int32),
-            indptr, np.stack([op._prior_entering for op in operators]))
+    bands = operators[0]._bands             # the translation is the same for every level
+    return (*bands, np.stack([op.factors[0] for op in operators]),
+            np.stack([op._prior_entering.reshape(op.shape) for op in operators]))
 
 
 def policy_arguments(scenario, policy: Policy) -> tuple:

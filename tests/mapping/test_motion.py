@@ -20,7 +20,9 @@ from fewbeam.mapping.motion import (
     MotionDistribution,
     TransitionOperator,
     rotation_operator,
+    sector_rotation,
     transition_operator,
+    translation_bands,
     translation_operator,
 )
 
@@ -259,3 +261,33 @@ def test_predict_rejects_wrong_shape():
 def test_invalid_input_names_the_argument(call, name):
     with pytest.raises(ValueError, match=name):
         call()
+
+
+@pytest.mark.parametrize("grid", [FINE, COARSE, ONE_SECTOR, GAPPED], ids=lambda g: repr(g.shape))
+@pytest.mark.parametrize("surge", [2.57, 12.0, -3.0])
+def test_translation_bands_hold_every_entry_of_the_operator(grid, surge):
+    translation = translation_operator(grid, 0.5, surge, 0.3)
+    bands, dst, src, offset = translation_bands(translation, grid.shape)
+    n_sectors, n_rings = grid.shape
+    rebuilt = np.zeros((n_sectors, n_rings, n_sectors, n_rings))
+    for p in range(dst.size):
+        for w in range(bands.shape[1]):
+            for i in range(n_rings):
+                j = i + offset[p] + w
+                if 0 <= j < n_rings:
+                    rebuilt[dst[p], i, src[p], j] += bands[p, w, i]
+    np.testing.assert_array_equal(rebuilt.reshape(grid.size, grid.size), translation.toarray())
+
+
+@pytest.mark.parametrize("grid", [FINE, GAPPED], ids=lambda g: repr(g.shape))
+def test_factored_operator_is_the_product(grid):
+    motion = MotionDistribution(2.57, 0.1, 0.12, 0.01)
+    op = transition_operator(grid, 0.5, motion)
+    rotation = sector_rotation(grid, 0.5, 0.12, 0.01)
+    np.testing.assert_array_equal(op.factors[0], rotation)
+    product = sparse.kron(sparse.csr_matrix(rotation), sparse.identity(grid.n_rings)) @ (
+        translation_operator(grid, 0.5, 2.57, 0.1))
+    np.testing.assert_allclose(op.matrix.toarray(), product.toarray(), rtol=0, atol=1e-15)
+    belief = np.random.default_rng(3).random(grid.shape)
+    np.testing.assert_allclose(op.predict(belief), op.predict_numpy(belief), rtol=1e-12,
+                               atol=1e-15)

@@ -407,9 +407,49 @@ def rotation_operator(
     w, sw = _check_yaw_rate(yaw_rate_rad_s, yaw_rate_std_rad_s)
     if w * tau == 0.0 and sw * tau == 0.0:
         return sparse.identity(grid.size, format="csr")
-    per_sector = _sector_rotation(grid.sector_edges_rad, w * tau, sw * tau)
+    per_sector = sector_rotation(grid, interval_s, yaw_rate_rad_s, yaw_rate_std_rad_s)
     return sparse.kron(sparse.csr_matrix(per_sector), sparse.identity(grid.n_rings),
                        format="csr")
+
+
+def sector_rotation(grid: PolarGrid, interval_s: float, yaw_rate_rad_s: float,
+                    yaw_rate_std_rad_s: float = 0.0) -> np.ndarray:
+    """The rotation operator's (n_sectors, n_sectors) block: the same for every ring.
+
+    ``rotation_operator(...) = kron(sector_rotation(...), I_{n_rings})``.
+    """
+    tau = _check_interval(interval_s)
+    w, sw = _check_yaw_rate(yaw_rate_rad_s, yaw_rate_std_rad_s)
+    if w * tau == 0.0 and sw * tau == 0.0:
+        return np.eye(grid.n_sectors)
+    return np.asarray(_sector_rotation(grid.sector_edges_rad, w * tau, sw * tau), dtype=float)
+
+
+def translation_bands(translation: sparse.spmatrix, shape: tuple[int, int]) -> tuple:
+    """The translation operator as dense diagonals per (new sector, old sector) pair.
+
+    A forward move takes a cell a few rings nearer, in its own sector or a
+    neighbour: every block of T between two sectors is banded.  Returns
+    ``(bands, dst, src, offset)``: ``bands[p, w, i]`` is the weight of old cell
+    ``(src[p], i + offset[p] + w)`` in new cell ``(dst[p], i)``; the compiled
+    predict runs along contiguous rings instead of gathering CSR columns.
+    """
+    n_sectors, n_rings = shape
+    coo = sparse.coo_matrix(translation)
+    dst, row = np.divmod(coo.row, n_rings)
+    src, col = np.divmod(coo.col, n_rings)
+    pair = dst * n_sectors + src
+    offset = col - row
+    pairs = np.unique(pair)
+    lo = np.array([offset[pair == p].min() for p in pairs], dtype=np.int64)
+    width = max(int(offset[pair == p].max()) - int(lo[k]) + 1 for k, p in enumerate(pairs)) \
+        if pairs.size else 1
+    bands = np.zeros((max(pairs.size, 1), width, n_rings))
+    index = np.searchsorted(pairs, pair)
+    bands[index, offset - lo[index], row] = coo.data     # (each entry appears once in CSR)
+    if not pairs.size:
+        return bands, np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64)
+    return bands, (pairs // n_sectors).astype(np.int64), (pairs % n_sectors).astype(np.int64), lo
 
 
 # -- the combined operator -----------------------------------------------------------
@@ -430,12 +470,17 @@ class TransitionOperator:
         fraction of each new cell that came from no old cell.
     prior : occupancy probability given to entering area (the grid's prior).
     shape : (n_sectors, n_rings) of the belief.
+    factors : optional (rotation block (n_sectors, n_sectors), translation
+        matrix) with M = kron(rotation, I)·T; the compiled predict then applies
+        the banded translation and the per-sector rotation separately (the
+        same map, ~3 times fewer operations than the product's CSR).
     """
 
     matrix: sparse.csr_matrix
     entering: np.ndarray
     prior: float
     shape: tuple[int, int]
+    factors: tuple | None = None
     _prior_entering: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -447,15 +492,19 @@ class TransitionOperator:
         prior_entering = self.prior * entering
         prior_entering.setflags(write=False)
         object.__setattr__(self, "_prior_entering", prior_entering)
+        if self.factors is not None:
+            rotation, translation = self.factors
+            rotation = np.ascontiguousarray(rotation, dtype=float)
+            bands = translation_bands(translation, self.shape)
+            object.__setattr__(self, "factors", (rotation, translation))
+            object.__setattr__(self, "_bands", bands)
 
     @classmethod
-    def build(cls, grid: PolarGrid, interval_s: float,
-              motion: MotionDistribution) -> TransitionOperator:
-        """The operator for one grid, ping interval τ (s) and motion distribution."""
-        translation = translation_operator(grid, interval_s, motion.surge_m_s,
-                                           motion.surge_std_m_s)
-        rotation = rotation_operator(grid, interval_s, motion.yaw_rate_rad_s,
-                                     motion.yaw_rate_std_rad_s)
+    def from_factors(cls, rotation_block: np.ndarray, translation: sparse.spmatrix,
+                     prior: float, shape: tuple[int, int]) -> TransitionOperator:
+        """M = kron(rotation_block, I)·T, with entering = 1 − row sums (checked ≤ 1)."""
+        rotation = sparse.kron(sparse.csr_matrix(rotation_block), sparse.identity(shape[1]),
+                               format="csr")
         matrix = (rotation @ translation).tocsr()
         matrix.sum_duplicates()
         matrix.sort_indices()
@@ -464,7 +513,17 @@ class TransitionOperator:
             raise RuntimeError(f"transition rows sum to up to {row_sums.max():.17g} > 1: "
                                "overlap areas are inconsistent")
         entering = np.clip(1.0 - row_sums, 0.0, 1.0)
-        return cls(matrix, entering, grid.prior, grid.shape)
+        return cls(matrix, entering, prior, shape, (rotation_block, translation))
+
+    @classmethod
+    def build(cls, grid: PolarGrid, interval_s: float,
+              motion: MotionDistribution) -> TransitionOperator:
+        """The operator for one grid, ping interval τ (s) and motion distribution."""
+        translation = translation_operator(grid, interval_s, motion.surge_m_s,
+                                           motion.surge_std_m_s)
+        rotation = sector_rotation(grid, interval_s, motion.yaw_rate_rad_s,
+                                   motion.yaw_rate_std_rad_s)
+        return cls.from_factors(rotation, translation, grid.prior, grid.shape)
 
     def predict(self, belief: np.ndarray) -> np.ndarray:
         """Belief at the next ping, same (n_sectors, n_rings) shape (paper eq. 2)."""
@@ -472,12 +531,17 @@ class TransitionOperator:
             raise ValueError(f"belief has shape {belief.shape}, the operator expects "
                              f"{self.shape}")
         if _kernels.AVAILABLE:
-            m = self.matrix
-            out = np.empty(self.matrix.shape[0])
-            _kernels.csr_predict(m.data, m.indices, m.indptr,
-                                 np.ascontiguousarray(belief, dtype=float).ravel(),
-                                 self._prior_entering, out)
-            return out.reshape(self.shape)
+            belief = np.ascontiguousarray(belief, dtype=float)
+            out = np.empty(self.shape)
+            if self.factors is not None:
+                _kernels.factored_predict(*self._bands, self.factors[0], belief,
+                                          self._prior_entering.reshape(self.shape),
+                                          np.empty(self.shape), out)
+            else:
+                m = self.matrix
+                _kernels.csr_predict(m.data, m.indices, m.indptr, belief.ravel(),
+                                     self._prior_entering, out.ravel())
+            return out
         return self.predict_numpy(belief)
 
     def predict_numpy(self, belief: np.ndarray) -> np.ndarray:
