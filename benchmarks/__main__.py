@@ -1,15 +1,22 @@
-"""All performance figures in one run: ``python -m benchmarks [--reproduce-runs N] [--quick]``.
+"""All performance figures in one run: ``python -m benchmarks [--reproduce-runs N] [--maps N]``.
 
 Prints, for the paper's default scenario (10 obstacles, radius 2 m, 5 kn) and
 both presets, on the kernels in use (numba if installed; set
 ``FEWBEAM_PURE_NUMPY=1`` for the NumPy path):
 
-* µs per simulated ping and per onboard step (predict + update + decide),
-  medians of repeated runs, and the share of each stage in an episode-ping;
-* episode-pings per second per core and the real-time factor;
+* µs per simulated ping (``PingSimulator.ping``) and per onboard step
+  (``OnboardSystem.step``: predict + update + decide), each called from
+  Python, medians of repeated runs;
+* the cost of each stage inside the compiled episode loop (timed in compiled
+  loops over the same inputs, so without Python call overhead) and its share
+  of a full episode-ping; "loop and vehicle" is what remains;
+* episode-pings per second per core and the real-time factor, for the
+  compiled loop and for the Python reference loop (the "before" of the
+  compiled loop);
 * the wall time and peak memory of ``fewbeam reproduce --runs N`` for all
   experiments (N = 100 by default) and of ``--runs 1`` (the fixed set-up:
-  worker start, scenario builds, JIT), extrapolated linearly to 1000 runs.
+  worker start, scenario builds, JIT compilation), extrapolated linearly to
+  1000 runs.
 
 Figures only: nothing here asserts a time.
 """
@@ -19,6 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -26,15 +34,84 @@ import time
 
 import numpy as np
 
-from fewbeam import _kernels
+from fewbeam import _engine, _kernels
 from fewbeam.episode import Scenario, run_episode
-from fewbeam.mapping import bayes_update
-from fewbeam.sonar import preset
+from fewbeam.onboard import OnboardSystem
+from fewbeam.sonar import ARC_POINTS, _strip_share, preset
 
 from ._timing import median_us
 
 
-def stages(name: str, maps: int) -> None:
+def _compiled_stage_loops():
+    """numba loops that repeat one stage of the compiled episode ``n`` times."""
+    import numba
+
+    @numba.njit
+    def ping(n, sensor_rng, ox, oy, lateral, sag, share, x, y, heading, h_gain_sl, az_origin,
+             az_step, absorption_per_m, r0, bin_length, m, background):
+        n_beams, n_bins = background.shape
+        for _ in range(n):
+            echo = _kernels.echo_intensity(ox, oy, lateral, sag, share, x, y, heading,
+                                           h_gain_sl, az_origin, az_step, absorption_per_m, r0,
+                                           bin_length, n_bins, m)
+            intensity = sensor_rng.standard_exponential((n_beams, n_bins))
+            for b in range(n_beams):
+                for k in range(n_bins):
+                    intensity[b, k] *= background[b, k] + echo[b, k]
+
+    @numba.njit
+    def predict(n, onboard, level):
+        bands, dst, src, offset, rotation, prior_entering = onboard.motion
+        for _ in range(n):
+            _kernels.factored_predict(bands, dst, src, offset, rotation[level], onboard.belief,
+                                      prior_entering[level], onboard.scratch, onboard.predicted)
+
+    @numba.njit
+    def measurement(n, onboard, intensity):
+        for _ in range(n):
+            _engine.log_likelihood_ratio(intensity, *onboard.measurement, onboard.llr)
+
+    @numba.njit
+    def bayes(n, onboard):
+        for _ in range(n):
+            _kernels.bayes_update(onboard.belief, onboard.llr, onboard.log_odds_limit,
+                                  onboard.scratch, onboard.predicted)
+
+    @numba.njit
+    def decide(n, onboard, heading):
+        for _ in range(n):
+            onboard.decide(heading)
+
+    return ping, predict, measurement, bayes, decide
+
+
+def _loop_us(fn, *args, number: int = 2000, repeats: int = 7) -> float:
+    fn(1, *args)
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(number, *args)
+        runs.append((time.perf_counter() - t0) / number * 1e6)
+    return statistics.median(runs)
+
+
+def _episode_rate(sc, policy, maps: int, *, compiled: bool) -> tuple[float, int]:
+    """Median wall time per episode-ping (µs) over 3 runs of ``maps`` episodes, and pings."""
+    run_episode(sc, policy, sc.obstacles(0), np.random.default_rng(0),
+                np.random.default_rng(1), compiled=compiled)            # warm-up (JIT)
+    runs, pings = [], 0
+    for _ in range(3):
+        pings = 0
+        t0 = time.perf_counter()
+        for m in range(maps):
+            r = run_episode(sc, policy, sc.obstacles(m), np.random.default_rng([m, 1]),
+                            np.random.default_rng([m, 2]), compiled=compiled)
+            pings += r.pings
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs) / pings * 1e6, pings
+
+
+def stages(name: str, maps: int, python_maps: int) -> None:
     t0 = time.perf_counter()
     sc = Scenario.build(preset(name))
     build_s = time.perf_counter() - t0
@@ -42,43 +119,56 @@ def stages(name: str, maps: int) -> None:
     obstacles = sc.obstacles(0)
     rng = np.random.default_rng(0)
     pose = sc.world.start
-    ping = sc.simulator.ping(pose, obstacles, rng)
-    op = sc.operator(sc.yaw_level(0.0))
-    belief = sc.initial_belief()
-    llr = sc.measurement.llr_from_intensity(ping.intensity)
-    times = {
-        "ping": median_us(lambda: sc.simulator.ping(pose, obstacles, rng)),
-        "predict": median_us(lambda: op.predict(belief)),
-        "measurement": median_us(lambda: sc.measurement.llr_from_intensity(ping.intensity)),
-        "bayes": median_us(lambda: bayes_update(belief, llr)),
-        "decide": median_us(lambda: policy.decide(belief=belief, pose=pose,
-                                                  obstacles=obstacles)),
-    }
-    onboard = times["predict"] + times["measurement"] + times["bayes"] + times["decide"]
-    runs = []
-    pings = 0
-    for _ in range(3):
-        t0 = time.perf_counter()
-        pings = 0
-        for m in range(maps):
-            r = run_episode(sc, policy, sc.obstacles(m), np.random.default_rng([m, 1]),
-                            np.random.default_rng([m, 2]))
-            pings += r.pings
-        runs.append(time.perf_counter() - t0)
-    wall = float(np.median(runs))
-    per_ping = wall / pings * 1e6
-    print(f"{name:>6}: {sc.grid.size} cells, scenario build {build_s:.2f} s; "
-          f"ping {times['ping']:.1f} µs; onboard step "
-          f"{onboard:.1f} µs (predict {times['predict']:.1f}, measurement "
-          f"{times['measurement']:.1f}, Bayes {times['bayes']:.1f}, decide {times['decide']:.1f})")
-    shares = {k: v / per_ping for k, v in times.items()}
-    other = 1.0 - sum(shares.values())
-    print(f"        share of an episode-ping ({per_ping:.0f} µs): "
-          + ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items())
-          + f", loop and vehicle {100 * other:.0f} %")
-    rate = pings / wall
-    print(f"        {rate:,.0f} episode-pings/s per core, real-time factor "
+    sim = sc.simulator
+    intensity = sim.ping(pose, obstacles, rng).intensity
+    onboard = OnboardSystem(sc, policy)
+    onboard.step(intensity, 0.0)
+    ping_us = median_us(lambda: sim.ping(pose, obstacles, rng))
+    step_us = median_us(lambda: onboard.step(intensity, 0.0))
+    print(f"{name:>6}: {sc.grid.size} cells ({sc.grid.n_sectors} x {sc.grid.n_rings}), "
+          f"{sim.sonar.n_beams} beam(s) x {sim.range_m.size} bins, scenario build "
+          f"{build_s:.2f} s")
+    print(f"        called from Python: ping {ping_us:.1f} µs, onboard step (predict + update + "
+          f"decide) {step_us:.1f} µs")
+
+    per_ping, pings = _episode_rate(sc, policy, maps, compiled=_engine.AVAILABLE)
+    if _engine.AVAILABLE:
+        ping_loop, predict, measurement, bayes, decide = _compiled_stage_loops()
+        lateral, sag = obstacles.visible_width_points(ARC_POINTS)
+        system = onboard._system
+        flat = np.ascontiguousarray(intensity).ravel()
+        times = {
+            "ping": _loop_us(ping_loop, np.random.default_rng(1), obstacles.x_m, obstacles.y_m,
+                             lateral, sag, _strip_share(obstacles), pose.x_m, pose.y_m,
+                             pose.heading_rad, sim._h_gain_sl, sim._az_origin, sim._az_step,
+                             sim._absorption_per_m, float(sim.bin_edges_m[0]),
+                             sim.bin_length_m, sim.sonar.samples_per_resolution,
+                             np.ascontiguousarray(sim.background)),
+            "predict": _loop_us(predict, system, sc.yaw_level(0.0)),
+            "measurement": _loop_us(measurement, system, flat),
+            "bayes": _loop_us(bayes, system),
+            "decide": _loop_us(decide, system, 0.0),
+        }
+        onboard.reset()
+        inner = times["predict"] + times["measurement"] + times["bayes"] + times["decide"]
+        print(f"        inside the compiled loop: onboard step {inner:.1f} µs (predict "
+              f"{times['predict']:.1f}, measurement {times['measurement']:.1f}, Bayes "
+              f"{times['bayes']:.1f}, decide {times['decide']:.1f}); ping {times['ping']:.1f} µs")
+        shares = {k: v / per_ping for k, v in times.items()}
+        other = 1.0 - sum(shares.values())
+        print(f"        episode-ping {per_ping:.1f} µs: "
+              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items())
+              + f", loop and vehicle {100 * other:.0f} %")
+    rate = 1e6 / per_ping
+    print(f"        compiled loop: {rate:,.0f} episode-pings/s per core, real-time factor "
+          f"{rate * sc.sonar.ping_interval_s:,.0f} ({maps} maps, {pings} pings, median of 3)"
+          if _engine.AVAILABLE else
+          f"        Python loop: {rate:,.0f} episode-pings/s per core, real-time factor "
           f"{rate * sc.sonar.ping_interval_s:,.0f} ({maps} maps, median of 3)")
+    if _engine.AVAILABLE and python_maps:
+        slow, _ = _episode_rate(sc, policy, python_maps, compiled=False)
+        print(f"        Python reference loop: episode-ping {slow:.1f} µs, {1e6 / slow:,.0f} "
+              f"episode-pings/s per core ({python_maps} maps)")
 
 
 def _reproduce_wall(runs: int, workers: int) -> float:
@@ -104,6 +194,8 @@ def reproduce(runs: int, workers: int) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description="fewbeam performance figures")
     parser.add_argument("--maps", type=int, default=30, help="maps for the episode rate [30]")
+    parser.add_argument("--python-maps", type=int, default=10,
+                        help="maps for the Python reference loop's rate; 0 skips it [10]")
     parser.add_argument("--reproduce-runs", type=int, default=100, metavar="N",
                         help="runs per setting for the reproduce timing; 0 skips it [100]")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -111,7 +203,7 @@ def main() -> int:
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}, {os.cpu_count()} cores; "
           f"kernels: {'numba' if _kernels.AVAILABLE else 'pure NumPy'}")
     for name in ("single", "three"):
-        stages(name, args.maps)
+        stages(name, args.maps, args.python_maps)
     if args.reproduce_runs:
         reproduce(args.reproduce_runs, args.workers)
     return 0

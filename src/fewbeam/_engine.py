@@ -71,6 +71,7 @@ class _Onboard:
         self.belief = initial.copy()
         self.predicted = initial.copy()
         self.llr = np.zeros_like(initial)
+        self.scratch = np.zeros_like(initial)
         n_actions = policy[1].size
         self.p_actions = np.zeros(n_actions)
         self.risk = np.zeros(n_actions)
@@ -88,10 +89,10 @@ class _Onboard:
         source = self.belief
         if self.level >= 0:
             factored_predict(bands, dst, src, offset, rotation[self.level], self.belief,
-                             prior_entering[self.level], self.llr, self.predicted)  # llr: scratch
+                             prior_entering[self.level], self.scratch, self.predicted)
             source = self.predicted
         log_likelihood_ratio(intensity_flat, *self.measurement, self.llr)
-        bayes_update(source, self.llr, self.log_odds_limit, self.belief)
+        bayes_update(source, self.llr, self.log_odds_limit, self.scratch, self.belief)
 
     def decide(self, heading):
         """Action index for the current belief and heading; sets the command's yaw level."""
@@ -145,7 +146,8 @@ def _compiled_class(motion_type, measurement_type, policy_type, belief_type):
     vector = float64[::1]
     spec = [("motion", motion_type), ("measurement", measurement_type), ("policy", policy_type),
             ("initial", belief_type), ("belief", belief_type), ("predicted", belief_type),
-            ("llr", belief_type), ("log_odds_limit", float64), ("p_actions", vector),
+            ("llr", belief_type), ("scratch", belief_type), ("log_odds_limit", float64),
+            ("p_actions", vector),
             ("risk", vector), ("level", int64), ("last_sign", float64)]
     return jitclass(spec)(_Onboard)
 

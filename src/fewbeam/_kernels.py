@@ -27,10 +27,57 @@ AVAILABLE = numba is not None
 """Whether the compiled kernels are in use."""
 
 
+FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
+"""fastmath without ``reassoc``: reassociation would fold the two-constant
+range reduction of :func:`_exp` into one and lose digits."""
+
+
 def _jit(fn, *, fastmath=False):
     if numba is None:
         return None
     return numba.njit(cache=False, fastmath=fastmath, nogil=True)(fn)
+
+
+def _inline(fn):
+    """Callable as is from Python, and inlined into the compiled kernels that call it."""
+    if numba is None:
+        return fn
+    return numba.extending.register_jitable(inline="always")(fn)
+
+
+@_inline
+def _exp(x):
+    """e^x of a float64, ``x`` clamped to [−700, 700]; relative error < 4e-16.
+
+    Branch-free, so that loops calling it vectorise (the library exp stays
+    scalar here: ~8 ns against ~3 ns).  Cody–Waite reduction x = k ln2 + r,
+    |r| ≤ ln2/2, k rounded by the 1.5·2^52 trick so that the low bits of the
+    sum are k and give 2^k by one shift; e^r by its Taylor series to r^12
+    (truncation < 1e-16 relative).
+
+    >>> abs(_exp(1.0) / math.e - 1.0) < 1e-15
+    True
+    """
+    x = min(max(x, -700.0), 700.0)
+    t = x * 1.4426950408889634 + 6755399441055744.0
+    k = t - 6755399441055744.0
+    r = x - k * 0.6931471803691238
+    r = r - k * 1.9082149292705877e-10          # ln 2 = 0.6931471803691238 + 1.9082e-10
+    p = 1.0 / 479001600.0
+    p = p * r + 1.0 / 39916800.0
+    p = p * r + 1.0 / 3628800.0
+    p = p * r + 1.0 / 362880.0
+    p = p * r + 1.0 / 40320.0
+    p = p * r + 1.0 / 5040.0
+    p = p * r + 1.0 / 720.0
+    p = p * r + 1.0 / 120.0
+    p = p * r + 1.0 / 24.0
+    p = p * r + 1.0 / 6.0
+    p = p * r + 0.5
+    p = p * r + 1.0
+    p = p * r + 1.0
+    bits = (np.float64(t).view(np.int64) + np.int64(1023)) << np.int64(52)
+    return p * np.int64(bits).view(np.float64)
 
 
 def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain, az_origin,
@@ -185,24 +232,28 @@ def _llr(intensity_flat, inv_background_flat, g, const, gather, n_sectors, n_p, 
             out[sct, n] = value * informative[n]
 
 
-def _bayes_update(belief, llr, limit, out):
+def _bayes_update(belief, llr, limit, scratch, out):
     """Log-odds update with clamping, into ``out``; see fewbeam.mapping.update.bayes_update.
 
     In odds: o' = clamp(o·e^{LLR}, e^{−L}, e^{L}), p' = o'/(1 + o'), which is
     logit p' = clamp(logit p + LLR, −L, L) with one exponential per cell.
-    ``out`` may be ``belief`` itself.
+    ``out`` may be ``belief``; ``scratch`` (same shape) must be neither.  The
+    exponentials are taken in a first pass of their own: that loop and the
+    arithmetic loop each vectorise, the fused loop does not.
     """
     flat_b = belief.ravel()
     flat_l = llr.ravel()
     flat_o = out.ravel()
+    gain = scratch.ravel()
     lo = 1.0 / (1.0 + math.exp(limit))
     hi = 1.0 / (1.0 + math.exp(-limit))
     odds_lo = math.exp(-limit)
     odds_hi = math.exp(limit)
     for i in range(flat_b.size):
+        gain[i] = _exp(min(max(flat_l[i], -2.0 * limit), 2.0 * limit))
+    for i in range(flat_b.size):
         p = min(max(flat_b[i], lo), hi)
-        step = min(max(flat_l[i], -2.0 * limit), 2.0 * limit)
-        odds = min(max(p / (1.0 - p) * math.exp(step), odds_lo), odds_hi)
+        odds = min(max(p / (1.0 - p) * gain[i], odds_lo), odds_hi)
         flat_o[i] = odds / (1.0 + odds)
 
 
@@ -247,6 +298,6 @@ def _factored_predict(bands, dst, src, offset, rotation, belief, prior_entering,
 echo_intensity = _jit(_echo_intensity)
 # fastmath lets the compiler vectorize the ring loops; the inputs hold no NaN or inf
 log_likelihood_ratio = _jit(_llr, fastmath=True)
-bayes_update = _jit(_bayes_update, fastmath=True)
+bayes_update = _jit(_bayes_update, fastmath=FASTMATH)
 csr_predict = _jit(_csr_predict)
 factored_predict = _jit(_factored_predict)

@@ -37,7 +37,8 @@ def bayes_update(belief: np.ndarray, llr: np.ndarray) -> np.ndarray:
     if _kernels.AVAILABLE:
         belief = np.ascontiguousarray(belief, dtype=float)
         out = np.empty_like(belief)
-        _kernels.bayes_update(belief, np.ascontiguousarray(llr, dtype=float), LOG_ODDS_LIMIT, out)
+        _kernels.bayes_update(belief, np.ascontiguousarray(llr, dtype=float), LOG_ODDS_LIMIT,
+                              np.empty_like(belief), out)
         return out
     return bayes_update_numpy(belief, llr)
 
