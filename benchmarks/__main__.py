@@ -69,7 +69,7 @@ def _compiled_stage_loops():
     @numba.njit
     def measurement(n, onboard, intensity):
         for _ in range(n):
-            _engine.log_likelihood_ratio(intensity, *onboard.measurement, onboard.llr)
+            _engine.log_likelihood_ratio(intensity, onboard.llr, *onboard.measurement)
 
     @numba.njit
     def bayes(n, onboard):
@@ -136,7 +136,7 @@ def stages(name: str, maps: int, python_maps: int) -> None:
         ping_loop, predict, measurement, bayes, decide = _compiled_stage_loops()
         lateral, sag = obstacles.visible_width_points(ARC_POINTS)
         system = onboard._system
-        flat = np.ascontiguousarray(intensity).ravel()
+        flat = np.ascontiguousarray(intensity)
         times = {
             "ping": _loop_us(ping_loop, np.random.default_rng(1), obstacles.x_m, obstacles.y_m,
                              lateral, sag, _strip_share(obstacles), pose.x_m, pose.y_m,

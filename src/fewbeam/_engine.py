@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from . import _kernels
+from . import _kernels, _llr_fast
 
 NEVER, EXPECTED_LOSS, SINGLE_BEAM, ORACLE = range(4)
 """Policy kinds the compiled loop knows."""
@@ -56,10 +56,11 @@ class _Onboard:
     ``motion`` = (translation bands, their destination and source sectors
     and ring offsets, rotation block per yaw level, prior·entering per level)
     (see motion.translation_bands); ``measurement`` = the LLR kernel's
-    constant arguments; ``policy`` = (kind, action turns, steering gain, yaw
-    levels, max turn rate, heading-error step, number of errors, q per error,
-    deviation, unseen, signs, C1, reversal cost, clear probability, reaction
-    zone, reaction threshold, reaction turn).
+    arguments after (intensity, out) (``MeasurementModel.kernel_arguments``);
+    ``policy`` = (kind, action turns, steering gain, yaw levels, max turn
+    rate, heading-error step, number of errors, q per error, deviation,
+    unseen, signs, C1, reversal cost, clear probability, reaction zone,
+    reaction threshold, reaction turn).
     """
 
     def __init__(self, motion, measurement, policy, initial, log_odds_limit):
@@ -83,7 +84,7 @@ class _Onboard:
         self.level = -1
         self.last_sign = 0.0
 
-    def update(self, intensity_flat):
+    def update(self, intensity):
         """Predict with the last command (if any), then the Bayes update with one ping."""
         bands, dst, src, offset, rotation, prior_entering = self.motion
         source = self.belief
@@ -91,7 +92,7 @@ class _Onboard:
             factored_predict(bands, dst, src, offset, rotation[self.level], self.belief,
                              prior_entering[self.level], self.scratch, self.predicted)
             source = self.predicted
-        log_likelihood_ratio(intensity_flat, *self.measurement, self.llr)
+        log_likelihood_ratio(intensity, self.llr, *self.measurement)
         bayes_update(source, self.llr, self.log_odds_limit, self.scratch, self.belief)
 
     def decide(self, heading):
@@ -134,8 +135,8 @@ class _Onboard:
                                     n_levels)
         return self.level
 
-    def step(self, intensity_flat, heading):
-        self.update(intensity_flat)
+    def step(self, intensity, heading):
+        self.update(intensity)
         return self.decide(heading)
 
 
@@ -205,7 +206,7 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
                         c = amplitude_scale[b, k] * im[b, k]
                         intensity[b, k] = a * a + c * c
             # 2.–3. predict and update; the first detection of each obstacle's near side
-            onboard.update(intensity.ravel())
+            onboard.update(intensity)
             belief = onboard.belief
             ch, sh = math.cos(heading), math.sin(heading)
             for i in range(n_obstacles):
@@ -306,5 +307,5 @@ command_level = _kernels._jit(_command_level)
 echo_intensity = _kernels.echo_intensity
 factored_predict = _kernels.factored_predict
 bayes_update = _kernels.bayes_update
-log_likelihood_ratio = _kernels.log_likelihood_ratio
+log_likelihood_ratio = _llr_fast.llr_fast_jit
 episode = _kernels._jit(_episode)

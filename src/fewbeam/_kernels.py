@@ -130,108 +130,6 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
     return out
 
 
-def _llr(intensity_flat, inv_background_flat, g, const, gather, n_sectors, n_p, n_u, log_q,
-         informative, n_window_others, log_pi, limit, out):
-    """Per-cell LLR with explaining away, into ``out`` (n_sectors, n_rings).
-
-    See MeasurementModel.llr_from_intensity.
-
-    Laid out for the compiler to vectorize over rings: the taps are gathered
-    once per ping, the products run along contiguous rings, and the
-    exponentials of the (non-positive) quadrature terms are taken in float32.
-    """
-    n_taps = g.shape[1]
-    n_rings = g.shape[2]
-    n_q = n_p * n_u
-    x = intensity_flat * inv_background_flat
-    taps = np.empty((n_u, n_taps, n_rings))
-    for u in range(n_u):
-        for t in range(n_taps):
-            for n in range(n_rings):
-                taps[u, t, n] = x[gather[u, t, n]]
-    ell = np.empty((n_sectors, n_q, n_rings))
-    for sct in range(n_sectors):
-        for p in range(n_p):
-            for u in range(n_u):
-                row = (sct * n_p + p) * n_u + u
-                q = p * n_u + u
-                acc = ell[sct, q]
-                acc[:] = const[sct, q]
-                for t in range(n_taps):
-                    gt = g[row, t]
-                    xt = taps[u, t]
-                    for n in range(n_rings):
-                        acc[n] += gt[n] * xt[n]
-    peak = np.empty((n_sectors, n_rings))
-    for sct in range(n_sectors):
-        peak[sct] = ell[sct, 0]
-        for q in range(1, n_q):
-            row = ell[sct, q]
-            pk = peak[sct]
-            for n in range(n_rings):
-                if row[n] > pk[n]:
-                    pk[n] = row[n]
-    rel = np.empty((n_sectors, n_q, n_rings), dtype=np.float32)
-    for sct in range(n_sectors):
-        for q in range(n_q):
-            for n in range(n_rings):
-                rel[sct, q, n] = np.float32(ell[sct, q, n] - peak[sct, n])
-    flat = rel.ravel()
-    for i in range(flat.size):
-        flat[i] = math.exp(flat[i])
-    own = np.empty((n_sectors, n_rings))
-    for sct in range(n_sectors):
-        for n in range(n_rings):
-            total = 0.0
-            for q in range(n_q):
-                total += rel[sct, q, n]
-            own[sct, n] = peak[sct, n] + math.log(total) - log_q
-    # explaining away: E = e^{P − max of its ring}, ring sums, then per-ring shifts
-    positive = np.maximum(own, 0.0)
-    ring_max = np.empty(n_rings)
-    ring_sum = np.empty(n_rings)
-    scaled = np.empty((n_sectors, n_rings))
-    for n in range(n_rings):
-        m = positive[0, n]
-        for sct in range(1, n_sectors):
-            if positive[sct, n] > m:
-                m = positive[sct, n]
-        ring_max[n] = m
-        total = 0.0
-        for sct in range(n_sectors):
-            e = math.exp(positive[sct, n] - m)
-            scaled[sct, n] = e
-            total += e
-        ring_sum[n] = total
-    for n in range(n_rings):
-        lo = n - 1 if n > 0 else n
-        hi = n + 1 if n < n_rings - 1 else n
-        shift = ring_max[lo]
-        for w in range(lo + 1, hi + 1):
-            if ring_max[w] > shift:
-                shift = ring_max[w]
-        window = 0.0
-        for w in range(lo, hi + 1):
-            window += ring_sum[w] * math.exp(ring_max[w] - shift)
-        own_scale = math.exp(ring_max[n] - shift)
-        minus_ones = n_window_others[n] * math.exp(-shift)
-        for sct in range(n_sectors):
-            others = window - scaled[sct, n] * own_scale - minus_ones
-            if others < 1e-300:
-                others = 1e-300
-            log_others = math.log(others) + shift + log_pi
-            if log_others > 0.0:                       # logaddexp(0, log_others)
-                denom = log_others + math.log1p(math.exp(-log_others))
-            else:
-                denom = math.log1p(math.exp(log_others))
-            value = own[sct, n] - denom
-            if value > limit:
-                value = limit
-            elif value < -limit:
-                value = -limit
-            out[sct, n] = value * informative[n]
-
-
 def _bayes_update(belief, llr, limit, scratch, out):
     """Log-odds update with clamping, into ``out``; see fewbeam.mapping.update.bayes_update.
 
@@ -296,8 +194,6 @@ def _factored_predict(bands, dst, src, offset, rotation, belief, prior_entering,
 
 
 echo_intensity = _jit(_echo_intensity)
-# fastmath lets the compiler vectorize the ring loops; the inputs hold no NaN or inf
-log_likelihood_ratio = _jit(_llr, fastmath=True)
 bayes_update = _jit(_bayes_update, fastmath=FASTMATH)
 csr_predict = _jit(_csr_predict)
 factored_predict = _jit(_factored_predict)

@@ -95,7 +95,7 @@ class OnboardSystem:
         estimate (the goal is along +x).
         """
         if self._system is not None:
-            return self._system.step(np.ascontiguousarray(intensity, dtype=float).ravel(),
+            return self._system.step(np.ascontiguousarray(intensity, dtype=float),
                                      float(heading_rad))
         sc = self.scenario
         belief = self._belief
@@ -115,7 +115,7 @@ def compiled_onboard(scenario, policy: Policy):
     system = scenario._compiled.get(policy)
     if system is None:
         motion = _motion_arguments(scenario)
-        measurement = scenario.measurement.kernel_arguments
+        measurement = scenario.measurement.kernel_arguments()
         arguments = policy_arguments(scenario, policy)
         initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
         cls = _engine.onboard_class(motion, measurement, arguments, initial)

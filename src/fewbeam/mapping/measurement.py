@@ -53,7 +53,7 @@ import math
 
 import numpy as np
 
-from .. import _kernels
+from .. import _llr_fast
 from .._validate import check_range
 from ..sonar import PingSimulator
 from .grid import PolarGrid
@@ -154,14 +154,17 @@ class MeasurementModel:
         n_window[[0, -1]] = 2 * n_sectors      # the first and last ring have one neighbour
         self._n_window_others = (n_window - 1).astype(float)
         self._log_pi = math.log(grid.prior)
+        self._fast = None                     # the compiled kernel's layouts, on first use
 
-    @property
     def kernel_arguments(self) -> tuple:
-        """The constant arguments of the compiled kernel after the ping (for fused loops)."""
-        n_sectors, n_p, n_u = self._shape
-        return (self._inv_background_flat, self._g, self._const, self._gather, n_sectors, n_p,
-                n_u, self._log_q, self._informative_mask, self._n_window_others, self._log_pi,
-                LLR_LIMIT)
+        """The compiled kernel's arguments after (intensity, out), with scratch of their own.
+
+        The constant layouts are built once per model; every call returns new
+        scratch arrays, so that each user (an onboard system, a thread) has its own.
+        """
+        if self._fast is None:
+            self._fast = _llr_fast.prepare(self, LLR_LIMIT)
+        return _llr_fast.new_scratch(self._fast)
 
     def log_likelihood_ratio(self, level_db: np.ndarray) -> np.ndarray:
         """LLR = ln p(z | occupied) − ln p(z | empty) for every cell, shape grid.shape.
@@ -174,15 +177,15 @@ class MeasurementModel:
     def llr_from_intensity(self, intensity: np.ndarray) -> np.ndarray:
         """As :meth:`log_likelihood_ratio`, from linear intensity (µPa²) — no dB round trip.
 
-        Uses the compiled kernel when available (:mod:`fewbeam._kernels`).
+        Uses the compiled kernel when available (:mod:`fewbeam._llr_fast`).
         """
         if intensity.shape != self._inv_background.shape:
             raise ValueError(f"ping shape {intensity.shape} does not match the sonar's "
                              f"{self._inv_background.shape} (beams, bins)")
-        if _kernels.AVAILABLE:
+        if _llr_fast.AVAILABLE:
             out = np.empty(self.grid.shape)
-            _kernels.log_likelihood_ratio(np.ascontiguousarray(intensity, dtype=float).ravel(),
-                                          *self.kernel_arguments, out)
+            _llr_fast.llr_fast_jit(np.ascontiguousarray(intensity, dtype=float), out,
+                                   *self.kernel_arguments())
             return out
         return self.llr_from_intensity_numpy(intensity)
 
