@@ -178,6 +178,7 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
     x, y, heading = start[0], start[1], start[2]
     onboard.reset()
     detected = np.full(n_obstacles, np.nan)
+    detect_beyond = (n_rings * cell_length + oradius + 1.0) ** 2
     contact = oradius + vehicle_radius
     closest = math.inf
     path = 0.0
@@ -213,6 +214,8 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
                 if detected[i] == detected[i]:
                     continue
                 dx, dy = ox[i] - x, oy[i] - y
+                if dx * dx + dy * dy > detect_beyond[i]:
+                    continue                    # out of the grid's range: cannot be detected
                 forward, left = dx * ch + dy * sh, dy * ch - dx * sh
                 rng_m = math.hypot(forward, left) - oradius[i]
                 ring = int(rng_m // cell_length)

@@ -90,12 +90,15 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
     n, k_points = lateral.shape
     inv_step = 1.0 / az_step
     inv_len = 1.0 / bin_length
+    beyond = r0 + (n_bins + 1.0) * bin_length       # echoes from farther land in no bin
     for i in range(n):
         dx = x_m[i] - pose_x
         dy = y_m[i] - pose_y
         forward = dx * c + dy * s
         left = dy * c - dx * s
         centre = math.hypot(forward, left)
+        if centre - math.hypot(lateral[i, 0], sag[i, 0]) > beyond:
+            continue                                    # (its points are on a circle round it)
         beta = math.atan2(left, forward)
         for k in range(k_points):
             along = centre - sag[i, k]

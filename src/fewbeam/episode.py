@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,7 +87,9 @@ class Scenario:
     trajectories: TrajectoryTable
     _translation: object = field(repr=False)
     _operators: dict = field(default_factory=dict, repr=False)
-    _compiled: dict = field(default_factory=dict, repr=False)
+    _onboards: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary,
+                                                 repr=False)
+    _loop_arguments: list = field(default_factory=list, repr=False)
 
     @classmethod
     def build(cls, sonar: Sonar, *, world: WorldConfig | None = None,
@@ -302,8 +305,9 @@ def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
 def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> EpisodeResult:
     from .onboard import compiled_onboard
     onboard = compiled_onboard(scenario, policy)
-    head, sensing = scenario._compiled.get("episode") or scenario._compiled.setdefault(
-        "episode", _compiled_arguments(scenario))
+    if not scenario._loop_arguments:
+        scenario._loop_arguments.append(_compiled_arguments(scenario))
+    head, sensing = scenario._loop_arguments[0]
     oracle = _oracle_arguments(policy)
     if obstacles.count:
         lateral, sag = obstacles.visible_width_points(ARC_POINTS)

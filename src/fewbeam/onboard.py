@@ -111,15 +111,20 @@ class OnboardSystem:
 
 
 def compiled_onboard(scenario, policy: Policy):
-    """The compiled onboard object of (scenario, policy), built once and cached on the scenario."""
-    system = scenario._compiled.get(policy)
+    """The compiled onboard object of (scenario, policy), built once and cached on the scenario.
+
+    Cached for as long as the policy object lives: a campaign batch makes its
+    own policies, so concurrent batches never share an onboard state, and a
+    finished batch's objects are freed with its policies.
+    """
+    system = scenario._onboards.get(policy)
     if system is None:
         motion = _motion_arguments(scenario)
         measurement = scenario.measurement.kernel_arguments()
         arguments = policy_arguments(scenario, policy)
         initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
         cls = _engine.onboard_class(motion, measurement, arguments, initial)
-        system = scenario._compiled[policy] = cls(motion, measurement, arguments, initial,
+        system = scenario._onboards[policy] = cls(motion, measurement, arguments, initial,
                                                   float(LOG_ODDS_LIMIT))
     return system
 
