@@ -31,7 +31,7 @@ NEVER, EXPECTED_LOSS, SINGLE_BEAM, ORACLE = range(4)
 
 
 def _matvec(rows, vector, out):
-    """out[a] = rows[a] · vector, summed in index order (both loops use this)."""
+    """out[a] = rows[a] · vector (compiled with fastmath: vector lanes; both loops call it)."""
     for a in range(rows.shape[0]):
         acc = 0.0
         for j in range(vector.size):
@@ -285,7 +285,11 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
             heading = heading + dh
             travelled += v * dt
             for i in range(n_obstacles):
-                gap = math.hypot(x - ox[i], y - oy[i]) - contact[i]
+                dx, dy = x - ox[i], y - oy[i]
+                reach = closest + contact[i]
+                if reach > 0.0 and dx * dx + dy * dy > reach * reach * (1.0 + 1e-9):
+                    continue                    # farther than the closest approach so far
+                gap = math.hypot(dx, dy) - contact[i]
                 if gap < closest:
                     closest = gap
         path += travelled
@@ -305,7 +309,7 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
 AVAILABLE = _kernels.AVAILABLE
 """Whether the compiled loop exists (numba installed and not disabled)."""
 
-matvec = _kernels._jit(_matvec)
+matvec = _kernels._jit(_matvec, fastmath=True)
 command_level = _kernels._jit(_command_level)
 echo_intensity = _kernels.echo_intensity
 factored_predict = _kernels.factored_predict
