@@ -95,20 +95,29 @@ def _loop_us(fn, *args, number: int = 2000, repeats: int = 7) -> float:
     return statistics.median(runs)
 
 
-def _episode_rate(sc, policy, maps: int, *, compiled: bool) -> tuple[float, int]:
-    """Median wall time per episode-ping (µs) over 3 runs of ``maps`` episodes, and pings."""
-    run_episode(sc, policy, sc.obstacles(0), np.random.default_rng(0),
-                np.random.default_rng(1), compiled=compiled)            # warm-up (JIT)
+def _episode_rate(sc, policy, maps: int, *, compiled: bool) -> tuple[float, int, float]:
+    """Median µs per episode-ping over 3 runs of ``maps`` episodes, the pings, and µs of set-up.
+
+    The maps and random streams are made before the clock starts (a campaign
+    makes a map once for all its sonars and policies); the set-up figure is
+    their cost per episode, printed apart.
+    """
+    t0 = time.perf_counter()
+    obstacles = [sc.obstacles(m) for m in range(maps)]
+    seeds = [(np.random.default_rng([m, 1]), np.random.default_rng([m, 2])) for m in range(maps)]
+    setup_us = (time.perf_counter() - t0) / maps * 1e6
+    run_episode(sc, policy, obstacles[0], np.random.default_rng(0), np.random.default_rng(1),
+                compiled=compiled)                                      # warm-up (JIT)
     runs, pings = [], 0
     for _ in range(3):
+        streams = [tuple(np.random.Generator(type(g.bit_generator)(g.bit_generator.seed_seq))
+                         for g in pair) for pair in seeds]
         pings = 0
         t0 = time.perf_counter()
         for m in range(maps):
-            r = run_episode(sc, policy, sc.obstacles(m), np.random.default_rng([m, 1]),
-                            np.random.default_rng([m, 2]), compiled=compiled)
-            pings += r.pings
+            pings += run_episode(sc, policy, obstacles[m], *streams[m], compiled=compiled).pings
         runs.append(time.perf_counter() - t0)
-    return statistics.median(runs) / pings * 1e6, pings
+    return statistics.median(runs) / pings * 1e6, pings, setup_us
 
 
 def stages(name: str, maps: int, python_maps: int) -> None:
@@ -124,14 +133,15 @@ def stages(name: str, maps: int, python_maps: int) -> None:
     onboard = OnboardSystem(sc, policy)
     onboard.step(intensity, 0.0)
     ping_us = median_us(lambda: sim.ping(pose, obstacles, rng))
+    update_us = median_us(lambda: onboard.update(intensity))
     step_us = median_us(lambda: onboard.step(intensity, 0.0))
     print(f"{name:>6}: {sc.grid.size} cells ({sc.grid.n_sectors} x {sc.grid.n_rings}), "
           f"{sim.sonar.n_beams} beam(s) x {sim.range_m.size} bins, scenario build "
           f"{build_s:.2f} s")
     print(f"        called from Python: ping {ping_us:.1f} µs, onboard step (predict + update + "
-          f"decide) {step_us:.1f} µs")
+          f"decide) {step_us:.1f} µs, of which predict + update {update_us:.1f} µs")
 
-    per_ping, pings = _episode_rate(sc, policy, maps, compiled=_engine.AVAILABLE)
+    per_ping, pings, setup_us = _episode_rate(sc, policy, maps, compiled=_engine.AVAILABLE)
     if _engine.AVAILABLE:
         ping_loop, predict, measurement, bayes, decide = _compiled_stage_loops()
         lateral, sag = obstacles.visible_width_points(ARC_POINTS)
@@ -161,12 +171,13 @@ def stages(name: str, maps: int, python_maps: int) -> None:
               + f", loop and vehicle {100 * other:.0f} %")
     rate = 1e6 / per_ping
     print(f"        compiled loop: {rate:,.0f} episode-pings/s per core, real-time factor "
-          f"{rate * sc.sonar.ping_interval_s:,.0f} ({maps} maps, {pings} pings, median of 3)"
+          f"{rate * sc.sonar.ping_interval_s:,.0f} ({maps} maps, {pings} pings, median of 3; "
+          f"map and random streams {setup_us:.0f} µs per episode apart)"
           if _engine.AVAILABLE else
           f"        Python loop: {rate:,.0f} episode-pings/s per core, real-time factor "
           f"{rate * sc.sonar.ping_interval_s:,.0f} ({maps} maps, median of 3)")
     if _engine.AVAILABLE and python_maps:
-        slow, _ = _episode_rate(sc, policy, python_maps, compiled=False)
+        slow, _, _ = _episode_rate(sc, policy, python_maps, compiled=False)
         print(f"        Python reference loop: episode-ping {slow:.1f} µs, {1e6 / slow:,.0f} "
               f"episode-pings/s per core ({python_maps} maps)")
 

@@ -157,17 +157,20 @@ def llr_fast(intensity, out, g, const, gather, inv_background, ring_params, x, t
     peak = cells[0]
     total = cells[1]
     scaled = cells[2]
-    for s in range(n_sectors):
-        for n in range(n_pad):
-            peak[s, n] = ell[0, s * n_p, n]
+    for s in range(n_sectors):          # on 1-D row views, which the compiler vectorises
+        top = peak[s]
+        top[:] = ell[0, s * n_p]
         for u in range(n_u):
             for p in range(n_p):
+                row = ell[u, s * n_p + p]
                 for n in range(n_pad):
-                    peak[s, n] = max(peak[s, n], ell[u, s * n_p + p, n])
+                    top[n] = max(top[n], row[n])
         for u in range(n_u):
             for p in range(n_p):
+                row = ell[u, s * n_p + p]
+                dst = rel[s, u * n_p + p]
                 for n in range(n_pad):
-                    rel[s, u * n_p + p, n] = np.float32(ell[u, s * n_p + p, n] - peak[s, n])
+                    dst[n] = np.float32(row[n] - top[n])
     flat = rel.ravel()
     for i in range(flat.size):
         flat[i] = exp_f32(flat[i])

@@ -88,7 +88,7 @@ class OnboardSystem:
         return self.scenario.level_yaw_rate(level)
 
     def step(self, intensity: np.ndarray, heading_rad: float) -> int:
-        """One ping: returns the index of the chosen action in ``policy.actions``.
+        """One ping: :meth:`update`, then :meth:`decide`; returns the chosen action's index.
 
         ``intensity`` is the ping's received intensity per beam and bin,
         shape (n_beams, n_bins), µPa²; ``heading_rad`` the vehicle's heading
@@ -97,11 +97,25 @@ class OnboardSystem:
         if self._system is not None:
             return self._system.step(np.ascontiguousarray(intensity, dtype=float),
                                      float(heading_rad))
+        self.update(intensity)
+        return self.decide(heading_rad)
+
+    def update(self, intensity: np.ndarray) -> None:
+        """Predict the map with the last command (if any), then the Bayes update with a ping."""
+        if self._system is not None:
+            self._system.update(np.ascontiguousarray(intensity, dtype=float))
+            return
         sc = self.scenario
         belief = self._belief
         if self._level is not None:
             belief = sc.operator(self._level).predict(belief)
         self._belief = bayes_update(belief, sc.measurement.llr_from_intensity(intensity))
+
+    def decide(self, heading_rad: float) -> int:
+        """Choose an action for the current map and heading and record its yaw-rate command."""
+        if self._system is not None:
+            return self._system.decide(float(heading_rad))
+        sc = self.scenario
         pose = Pose(0.0, 0.0, float(heading_rad))
         decision = self.policy.decide(belief=self._belief, pose=pose, obstacles=None)
         command = yaw_rate_command(self.policy.actions[decision.action], heading_rad,
