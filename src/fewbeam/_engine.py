@@ -315,4 +315,4 @@ echo_intensity = _kernels.echo_intensity
 factored_predict = _kernels.factored_predict
 bayes_update = _kernels.bayes_update
 log_likelihood_ratio = _llr_fast.llr_fast_jit
-episode = _kernels._jit(_episode)
+episode = _kernels._jit(_episode, cache=False)   # (takes a jitclass: not cacheable)

@@ -29,13 +29,13 @@ AVAILABLE = numba is not None
 
 FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
 """fastmath without ``reassoc``: reassociation would fold the two-constant
-range reduction of :func:`_exp` into one and lose digits."""
+range reductions of :func:`exp_f32` and :func:`log_f32` into one and lose digits."""
 
 
-def _jit(fn, *, fastmath=False):
+def _jit(fn, *, fastmath=False, cache=True):
     if numba is None:
         return None
-    return numba.njit(cache=False, fastmath=fastmath, nogil=True)(fn)
+    return numba.njit(cache=cache, fastmath=fastmath, nogil=True)(fn)
 
 
 def _inline(fn):
@@ -46,38 +46,46 @@ def _inline(fn):
 
 
 @_inline
-def _exp(x):
-    """e^x of a float64, ``x`` clamped to [−700, 700]; relative error < 4e-16.
+def exp_f32(x):
+    """e^x of a float32 ``x`` clamped to [−80, 80], relative error < 2e-7.
 
-    Branch-free, so that loops calling it vectorise (the library exp stays
-    scalar here: ~8 ns against ~3 ns).  Cody–Waite reduction x = k ln2 + r,
-    |r| ≤ ln2/2, k rounded by the 1.5·2^52 trick so that the low bits of the
-    sum are k and give 2^k by one shift; e^r by its Taylor series to r^12
-    (truncation < 1e-16 relative).
-
-    >>> abs(_exp(1.0) / math.e - 1.0) < 1e-15
-    True
+    Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
+    1.5·2^23 trick so that its bits give 2^k by one shift; e^r is a degree-6
+    minimax polynomial (4e-9).
     """
-    x = min(max(x, -700.0), 700.0)
-    t = x * 1.4426950408889634 + 6755399441055744.0
-    k = t - 6755399441055744.0
-    r = x - k * 0.6931471803691238
-    r = r - k * 1.9082149292705877e-10          # ln 2 = 0.6931471803691238 + 1.9082e-10
-    p = 1.0 / 479001600.0
-    p = p * r + 1.0 / 39916800.0
-    p = p * r + 1.0 / 3628800.0
-    p = p * r + 1.0 / 362880.0
-    p = p * r + 1.0 / 40320.0
-    p = p * r + 1.0 / 5040.0
-    p = p * r + 1.0 / 720.0
-    p = p * r + 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
-    p = p * r + 1.0
-    p = p * r + 1.0
-    bits = (np.float64(t).view(np.int64) + np.int64(1023)) << np.int64(52)
-    return p * np.int64(bits).view(np.float64)
+    x = min(max(x, np.float32(-80.0)), np.float32(80.0))
+    t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
+    k = t - np.float32(12583039.0)
+    r = x - k * np.float32(0.693359375)
+    r = r + k * np.float32(2.12194440e-4)                             # ln2 = 0.693359375 − 2.12e-4
+    q = ((((np.float32(0.00138797) * r + np.float32(0.00836873)) * r
+           + np.float32(0.04166723)) * r + np.float32(0.16666521)) * r
+         + np.float32(0.49999998))
+    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
+    return (q * (r * r) + r + np.float32(1.0)) * scale
+
+
+@_inline
+def log_f32(y):
+    """ln y of a positive normal float32 ``y``, absolute error < 1e-7 · max(1, |ln y|).
+
+    Exponent and mantissa from the bits, mantissa folded into [√½, √2), and
+    the Cephes ``logf`` polynomial in m − 1.
+    """
+    bits = np.float32(y).view(np.int32)
+    mantissa = np.int32((bits & np.int32(0x007FFFFF)) | np.int32(0x3F000000)).view(np.float32)
+    exponent = np.float32(np.int32(bits >> 23)) - np.float32(126.0)   # y = m·2^e, m ∈ [½, 1)
+    small = np.float32(mantissa < np.float32(0.70710678))             # branch-free select
+    exponent = exponent - small
+    x = mantissa * (np.float32(1.0) + small) - np.float32(1.0)
+    z = x * x
+    p = ((((((((np.float32(7.0376836292e-2) * x - np.float32(1.1514610310e-1)) * x
+               + np.float32(1.1676998740e-1)) * x - np.float32(1.2420140846e-1)) * x
+             + np.float32(1.4249322787e-1)) * x - np.float32(1.6668057665e-1)) * x
+           + np.float32(2.0000714765e-1)) * x - np.float32(2.4999993993e-1)) * x
+         + np.float32(3.3333331174e-1))
+    y = p * x * z - exponent * np.float32(2.12194440e-4) - np.float32(0.5) * z
+    return x + y + exponent * np.float32(0.693359375)
 
 
 def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain, az_origin,
@@ -139,8 +147,10 @@ def _bayes_update(belief, llr, limit, scratch, out):
     In odds: o' = clamp(o·e^{LLR}, e^{−L}, e^{L}), p' = o'/(1 + o'), which is
     logit p' = clamp(logit p + LLR, −L, L) with one exponential per cell.
     ``out`` may be ``belief``; ``scratch`` (same shape) must be neither.  The
-    exponentials are taken in a first pass of their own: that loop and the
-    arithmetic loop each vectorise, the fused loop does not.
+    exponentials are taken in float32 (:func:`exp_f32`, relative error < 2e-7
+    on the odds, against ~1e-16 for a float64 exp at three times the cost) in
+    a first pass of their own: that loop and the arithmetic loop each
+    vectorise, the fused loop does not.
     """
     flat_b = belief.ravel()
     flat_l = llr.ravel()
@@ -151,7 +161,7 @@ def _bayes_update(belief, llr, limit, scratch, out):
     odds_lo = math.exp(-limit)
     odds_hi = math.exp(limit)
     for i in range(flat_b.size):
-        gain[i] = _exp(min(max(flat_l[i], -2.0 * limit), 2.0 * limit))
+        gain[i] = exp_f32(np.float32(min(max(flat_l[i], -2.0 * limit), 2.0 * limit)))
     for i in range(flat_b.size):
         p = min(max(flat_b[i], lo), hi)
         odds = min(max(p / (1.0 - p) * gain[i], odds_lo), odds_hi)

@@ -31,14 +31,12 @@ import math
 
 import numpy as np
 
-from ._kernels import AVAILABLE, numba
+from ._kernels import AVAILABLE, FASTMATH, exp_f32, log_f32, numba
 
 __all__ = ["AVAILABLE", "exp_f32", "log_f32", "llr_fast", "llr_fast_jit", "new_scratch",
            "prepare"]
 
-_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
-"""fastmath without ``reassoc``: reassociation would fold the two-constant
-range reductions of exp_f32 and log_f32 into one and cost four digits."""
+_FASTMATH = FASTMATH
 
 _ROWS = 4
 """Rows (sector × bearing point) per block of the product; the block is written out."""
@@ -52,56 +50,6 @@ _LANES = 8
 _BIG_SHIFT = 40.0
 """Above this window maximum M the denominator is taken as M + ln π + ln(e^−M/π + others)
 rather than ln(1 + π e^M·others), so that no factor overflows float32."""
-
-
-def _jitable(fn):
-    """Callable from Python as is, and inlined (with the caller's fastmath) into numba code."""
-    if numba is None:
-        return fn
-    return numba.extending.register_jitable(inline="always")(fn)
-
-
-@_jitable
-def exp_f32(x):
-    """e^x of a float32 ``x`` clamped to [−80, 80], relative error < 2e-7.
-
-    Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
-    1.5·2^23 trick so that its bits give 2^k by one shift; e^r is a degree-6
-    minimax polynomial (4e-9).
-    """
-    x = min(max(x, np.float32(-80.0)), np.float32(80.0))
-    t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
-    k = t - np.float32(12583039.0)
-    r = x - k * np.float32(0.693359375)
-    r = r + k * np.float32(2.12194440e-4)                             # ln2 = 0.693359375 − 2.12e-4
-    q = ((((np.float32(0.00138797) * r + np.float32(0.00836873)) * r
-           + np.float32(0.04166723)) * r + np.float32(0.16666521)) * r
-         + np.float32(0.49999998))
-    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
-    return (q * (r * r) + r + np.float32(1.0)) * scale
-
-
-@_jitable
-def log_f32(y):
-    """ln y of a positive normal float32 ``y``, absolute error < 1e-7 · max(1, |ln y|).
-
-    Exponent and mantissa from the bits, mantissa folded into [√½, √2), and
-    the Cephes ``logf`` polynomial in m − 1.
-    """
-    bits = np.float32(y).view(np.int32)
-    mantissa = np.int32((bits & np.int32(0x007FFFFF)) | np.int32(0x3F000000)).view(np.float32)
-    exponent = np.float32(np.int32(bits >> 23)) - np.float32(126.0)   # y = m·2^e, m ∈ [½, 1)
-    small = np.float32(mantissa < np.float32(0.70710678))             # branch-free select
-    exponent = exponent - small
-    x = mantissa * (np.float32(1.0) + small) - np.float32(1.0)
-    z = x * x
-    p = ((((((((np.float32(7.0376836292e-2) * x - np.float32(1.1514610310e-1)) * x
-               + np.float32(1.1676998740e-1)) * x - np.float32(1.2420140846e-1)) * x
-             + np.float32(1.4249322787e-1)) * x - np.float32(1.6668057665e-1)) * x
-           + np.float32(2.0000714765e-1)) * x - np.float32(2.4999993993e-1)) * x
-         + np.float32(3.3333331174e-1))
-    y = p * x * z - exponent * np.float32(2.12194440e-4) - np.float32(0.5) * z
-    return x + y + exponent * np.float32(0.693359375)
 
 
 def llr_fast(intensity, out, g, const, gather, inv_background, ring_params, x, taps, ell, rel,
@@ -298,5 +246,5 @@ def new_scratch(arguments: tuple) -> tuple:
 
 
 llr_fast_jit = (None if numba is None else numba.njit(
-    cache=False, fastmath=_FASTMATH, nogil=True, error_model="numpy")(llr_fast))
+    cache=True, fastmath=_FASTMATH, nogil=True, error_model="numpy")(llr_fast))
 """Compiled :func:`llr_fast` (None without numba or with FEWBEAM_PURE_NUMPY set)."""

@@ -187,9 +187,14 @@ def cmd_experiments(args) -> int:
 def _campaign(experiments, args) -> int:
     import time
 
+    from . import _engine
     from .campaign.report import write_report
     from .campaign.runner import run_campaign
 
+    if not _engine.AVAILABLE:
+        print("note: running the pure-NumPy episode loop; pip install \"fewbeam[fast]\" "
+              "(numba) runs campaigns several times faster",
+              file=sys.stderr)
     t0 = time.perf_counter()
     run_campaign(experiments, args.out, runs=args.runs, workers=args.workers, seed=args.seed,
                  scheduler=args.scheduler)
