@@ -1,4 +1,4 @@
-"""One episode: the only loop in fewbeam that steps time.
+"""One episode: the loop that steps time (its compiled twin is :mod:`fewbeam._engine`).
 
 At every ping interval (paper §IV):
 
