@@ -8,6 +8,14 @@ import numpy as np
 import pytest
 
 from fewbeam import _engine
+from fewbeam.avoidance import (
+    Action,
+    AvoidanceConfig,
+    ExpectedLossPolicy,
+    NeverAvoidPolicy,
+    OraclePolicy,
+    SingleBeamReactionPolicy,
+)
 from fewbeam.episode import POLICIES, Scenario, run_episode
 from fewbeam.sonar import preset
 from fewbeam.vehicle import VehicleConfig
@@ -36,6 +44,14 @@ def both(sc, policy, obstacles, seed):
             for compiled in (False, True)]
 
 
+def assert_same_episode(a, b):
+    """Every field equal, exactly: same draws, same arithmetic."""
+    assert (b.outcome, b.pings, b.interventions) == (a.outcome, a.pings, a.interventions)
+    assert (b.time_s, b.path_length_m, b.closest_approach_m) == (
+        a.time_s, a.path_length_m, a.closest_approach_m)
+    np.testing.assert_array_equal(b.first_detection_range_m, a.first_detection_range_m)
+
+
 @pytest.mark.parametrize("key", [("single", "exact"), ("three", "exact"), ("three", "noisy"),
                                  ("three-fan", "steady")])
 @pytest.mark.parametrize("policy", POLICIES)
@@ -46,12 +62,7 @@ def test_compiled_loop_gives_the_python_episode(scenarios, key, policy):
     for seed in range(4):
         a, b = both(sc, p, sc.obstacles(seed), seed)
         outcomes.add(a.outcome)
-        assert (b.outcome, b.pings, b.interventions) == (a.outcome, a.pings, a.interventions)
-        assert b.time_s == pytest.approx(a.time_s, rel=1e-12)
-        assert b.path_length_m == pytest.approx(a.path_length_m, rel=1e-12)
-        assert b.closest_approach_m == pytest.approx(a.closest_approach_m, rel=1e-9, abs=1e-9)
-        np.testing.assert_allclose(b.first_detection_range_m, a.first_detection_range_m,
-                                   rtol=1e-12)
+        assert_same_episode(a, b)
     assert outcomes <= {"goal", "collision", "left_area", "timeout"}
 
 
@@ -61,9 +72,7 @@ def test_compiled_loop_on_an_empty_map_and_a_head_on_obstacle(scenarios):
     ahead = Obstacles([70.0], [sc.world.start.y_m], 2.0, sc.target_strength_db)
     for obstacles in (empty, ahead):
         for policy in ("auto", "oracle", "never-avoid"):
-            a, b = both(sc, sc.policy(policy), obstacles, 3)
-            assert (b.outcome, b.pings, b.interventions) == (a.outcome, a.pings, a.interventions)
-            assert b.path_length_m == pytest.approx(a.path_length_m, rel=1e-12)
+            assert_same_episode(*both(sc, sc.policy(policy), obstacles, 3))
     assert both(sc, sc.policy("never-avoid"), ahead, 0)[1].outcome == "collision"
 
 
@@ -75,3 +84,50 @@ def test_recording_needs_the_python_loop(scenarios):
     recorded = run_episode(sc, sc.policy("auto"), sc.obstacles(0), np.random.default_rng(0),
                            np.random.default_rng(1), record=True)
     assert recorded.history is not None and len(recorded.history["time_s"]) == recorded.pings
+
+
+def test_policies_with_settings_of_their_own(scenarios):
+    """The compiled loop takes a policy's config, table and radius from the policy itself."""
+    sc = scenarios[("three", "exact")]
+    v = sc.vehicle
+    cheap = AvoidanceConfig(collision_cost=20.0, reversal_cost=5.0, clear_probability=0.2)
+    timid = AvoidanceConfig(false_alarm_cost=1.0)
+    second_straight = AvoidanceConfig(actions=(Action("straight", 0.0), Action("port", 1.0),
+                                               Action("also straight", 0.0),
+                                               Action("starboard", -1.0)))
+    policies = [
+        ExpectedLossPolicy(cheap, sc.trajectories, surge_m_s=v.surge_m_s),
+        SingleBeamReactionPolicy(timid, sc.trajectories, sc.grid, surge_m_s=v.surge_m_s,
+                                 max_turn_rate_rad_s=v.max_turn_rate_rad_s, vehicle_radius_m=2.0),
+        OraclePolicy(sc.avoidance, surge_m_s=v.surge_m_s,
+                     max_turn_rate_rad_s=v.max_turn_rate_rad_s, vehicle_radius_m=3.0),
+        OraclePolicy(second_straight, surge_m_s=v.surge_m_s,
+                     max_turn_rate_rad_s=v.max_turn_rate_rad_s, vehicle_radius_m=v.radius_m),
+    ]
+    for policy in policies:
+        for seed in range(3):
+            assert_same_episode(*both(sc, policy, sc.obstacles(seed), seed))
+
+
+def test_unknown_policy_classes_fall_back_to_the_python_loop(scenarios):
+    sc = scenarios[("single", "exact")]
+
+    class Stubborn(NeverAvoidPolicy):
+        name = "stubborn"
+
+    policy = Stubborn(sc.avoidance.actions)
+    result = run_episode(sc, policy, sc.obstacles(0), np.random.default_rng(0),
+                         np.random.default_rng(1))
+    assert result.outcome in {"goal", "collision", "left_area", "timeout"}
+    with pytest.raises(TypeError, match="compiled=False"):
+        run_episode(sc, policy, sc.obstacles(0), np.random.default_rng(0),
+                    np.random.default_rng(1), compiled=True)
+
+
+def test_a_replaced_scenario_does_not_share_the_compiled_constants(scenarios):
+    sc = scenarios[("single", "exact")]
+    run_episode(sc, sc.policy("auto"), sc.obstacles(0), np.random.default_rng(0),
+                np.random.default_rng(1))            # fills sc's caches
+    turning = dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle,
+                                                                  yaw_rate_bias_rad_s=0.05))
+    assert_same_episode(*both(turning, turning.policy("never-avoid"), turning.obstacles(1), 1))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fewbeam import _engine
-from fewbeam.episode import Scenario
+from fewbeam.episode import Scenario, run_episode
 from fewbeam.onboard import OnboardSystem
 from fewbeam.sonar import preset
 from fewbeam.world import Obstacles, Pose
@@ -53,3 +53,17 @@ def test_policies_without_sonar_have_no_onboard_step(scenario):
     for name in ("oracle", "never-avoid"):
         with pytest.raises(ValueError, match="uses no sonar"):
             OnboardSystem(scenario, scenario.policy(name))
+
+
+def test_each_onboard_system_has_a_state_of_its_own(scenario):
+    policy = scenario.policy("auto")
+    first, second = OnboardSystem(scenario, policy), OnboardSystem(scenario, policy)
+    pings = pings_approaching(scenario, n=20)
+    for ping in pings:
+        first.step(ping, 0.0)
+    np.testing.assert_array_equal(second.belief, scenario.initial_belief())
+    held = first.belief.copy()
+    run_episode(scenario, policy, scenario.obstacles(0), np.random.default_rng(0),
+                np.random.default_rng(1))             # the loop has its own state too
+    second.step(pings[0], 0.0)
+    np.testing.assert_array_equal(first.belief, held)

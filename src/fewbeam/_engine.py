@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from . import _kernels, _llr_fast
+from . import _kernels
 
 NEVER, EXPECTED_LOSS, SINGLE_BEAM, ORACLE = range(4)
 """Policy kinds the compiled loop knows."""
@@ -57,10 +57,7 @@ class _Onboard:
     and ring offsets, rotation block per yaw level, prior·entering per level)
     (see motion.translation_bands); ``measurement`` = the LLR kernel's
     arguments after (intensity, out) (``MeasurementModel.kernel_arguments``);
-    ``policy`` = (kind, action turns, steering gain, yaw levels, max turn
-    rate, heading-error step, number of errors, q per error, deviation,
-    unseen, signs, C1, reversal cost, clear probability, reaction zone,
-    reaction threshold, reaction turn).
+    ``policy`` = the policy's constants (``onboard.PolicyConstants``).
     """
 
     def __init__(self, motion, measurement, policy, initial, log_odds_limit):
@@ -73,7 +70,7 @@ class _Onboard:
         self.predicted = initial.copy()
         self.llr = np.zeros_like(initial)
         self.scratch = np.zeros_like(initial)
-        n_actions = policy[1].size
+        n_actions = policy.action_turn.size
         self.p_actions = np.zeros(n_actions)
         self.risk = np.zeros(n_actions)
         self.level = -1
@@ -97,42 +94,41 @@ class _Onboard:
 
     def decide(self, heading):
         """Action index for the current belief and heading; sets the command's yaw level."""
-        (kind, action_turn, steering_gain, n_levels, max_turn, error_step, n_errors, q_by_error,
-         deviation, unseen, signs, collision_cost, reversal_cost, clear_probability, u_zone,
-         threshold, turn_action) = self.policy
+        c = self.policy
         choice = 0
-        if kind == EXPECTED_LOSS or kind == SINGLE_BEAM:
+        if c.kind == EXPECTED_LOSS or c.kind == SINGLE_BEAM:
             error = (heading + math.pi) % (2.0 * math.pi) - math.pi
-            k = int(round(error / error_step)) + (n_errors - 1) // 2
-            k = min(max(k, 0), n_errors - 1)
+            k = int(round(error / c.error_step)) + (c.n_errors - 1) // 2
+            k = min(max(k, 0), c.n_errors - 1)
             belief = self.belief.ravel()
             p = self.p_actions
-            if kind == EXPECTED_LOSS:
-                matvec(q_by_error[k], belief, p)
+            if c.kind == EXPECTED_LOSS:
+                matvec(c.q_by_error[k], belief, p)
                 risk = self.risk
                 for a in range(p.size):
-                    reversal = reversal_cost if signs[a] * self.last_sign < 0.0 else 0.0
-                    risk[a] = deviation[k, a] + reversal + collision_cost * (p[a] + unseen[k, a])
+                    reversal = c.reversal_cost if c.signs[a] * self.last_sign < 0.0 else 0.0
+                    risk[a] = (c.deviation[k, a] + reversal
+                               + c.collision_cost * (p[a] + c.unseen[k, a]))
                 for a in range(1, p.size):
                     if risk[a] < risk[choice]:
                         choice = a
                 if choice:
-                    self.last_sign = signs[choice]
-                elif p[0] + unseen[k, 0] < clear_probability:
+                    self.last_sign = c.signs[choice]
+                elif p[0] + c.unseen[k, 0] < c.clear_probability:
                     self.last_sign = 0.0
             else:
-                matvec(u_zone[k:k + 1], belief, p)
+                matvec(c.u_zone[k:k + 1], belief, p)
                 p1 = min(p[0], 1.0 - 1e-12)
-                if p1 / (1.0 - p1) > threshold:
-                    choice = turn_action
+                if p1 / (1.0 - p1) > c.threshold:
+                    choice = c.turn_action
         self.command(choice, heading)
         return choice
 
     def command(self, choice, heading):
         """Record the yaw level that executes ``choice`` (the next predict uses it)."""
-        action_turn, steering_gain, n_levels, max_turn = self.policy[1:5]
-        self.level = command_level(choice, heading, action_turn, steering_gain, max_turn,
-                                    n_levels)
+        c = self.policy
+        self.level = command_level(choice, heading, c.action_turn, c.steering_gain, c.max_turn,
+                                   c.n_levels)
         return self.level
 
     def step(self, intensity, heading):
@@ -163,13 +159,13 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
              surge_bias, surge_noise, yaw_bias, yaw_noise, vehicle_radius, ox, oy, oradius,
              lateral, sag, share, rayleigh, background, amplitude_scale, h_gain_sl, az_origin,
              az_step, absorption_per_m, r0, bin_length, m, sector_lo, sector_hi, cell_length,
-             straight_x, straight_y, turns_x, turns_y, safety_margin, oracle_step, sensor_rng,
-             motion_rng):
+             sensor_rng, motion_rng):
     """One episode; returns (outcome code, time, path, closest, interventions, pings, detected).
 
     The loop of episode.run_episode, step for step (see there).
     """
-    kind, action_turn, steering_gain, n_levels, max_turn = onboard.policy[:5]
+    pc = onboard.policy
+    kind, action_turn, n_levels, max_turn = pc.kind, pc.action_turn, pc.n_levels, pc.max_turn
     needs_sonar = kind == EXPECTED_LOSS or kind == SINGLE_BEAM
     n_beams, n_bins = background.shape
     n_sectors, n_rings = onboard.initial.shape
@@ -217,7 +213,7 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
                 if dx * dx + dy * dy > detect_beyond[i]:
                     continue                    # out of the grid's range: cannot be detected
                 forward, left = dx * ch + dy * sh, dy * ch - dx * sh
-                rng_m = math.hypot(forward, left) - oradius[i]
+                rng_m = math.sqrt(forward * forward + left * left) - oradius[i]
                 ring = int(rng_m // cell_length)
                 if rng_m < 0.0 or ring >= n_rings:
                     continue
@@ -238,21 +234,22 @@ def _episode(onboard, start, length_m, width_m, time_limit_s, interval_s, subste
                 best = -math.inf
                 ch, sh = math.cos(heading), math.sin(heading)
                 for a in range(n_actions):
-                    if a == 0:
+                    if action_turn[a] == 0.0:       # steering to the goal: per heading error
                         error = (heading + math.pi) % (2.0 * math.pi) - math.pi
-                        k = int(round(error / oracle_step)) + (straight_x.shape[0] - 1) // 2
-                        lx, ly = straight_x[k], straight_y[k]
+                        k = int(round(error / pc.oracle_step)) + (pc.straight_x.shape[0] - 1) // 2
+                        lx, ly = pc.straight_x[k], pc.straight_y[k]
                     else:
-                        lx, ly = turns_x[a], turns_y[a]
+                        lx, ly = pc.turns_x[a], pc.turns_y[a]
                     gap = math.inf
                     for p in range(lx.size):
                         px = x + ch * lx[p] - sh * ly[p]
                         py = y + sh * lx[p] + ch * ly[p]
                         for i in range(n_obstacles):
-                            d = math.hypot(px - ox[i], py - oy[i]) - oradius[i] - vehicle_radius
+                            d = (math.hypot(px - ox[i], py - oy[i]) - oradius[i]
+                                 - pc.oracle_radius)
                             if d < gap:
                                 gap = d
-                    if a == 0 and gap > safety_margin:
+                    if a == 0 and gap > pc.safety_margin:
                         break
                     if gap > best:
                         best = gap
@@ -314,5 +311,5 @@ command_level = _kernels._jit(_command_level)
 echo_intensity = _kernels.echo_intensity
 factored_predict = _kernels.factored_predict
 bayes_update = _kernels.bayes_update
-log_likelihood_ratio = _llr_fast.llr_fast_jit
+log_likelihood_ratio = _kernels.log_likelihood_ratio
 episode = _kernels._jit(_episode, cache=False)   # (takes a jitclass: not cacheable)

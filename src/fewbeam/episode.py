@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _engine
+from . import _engine, onboard
 from . import vehicle as vehicle_mod
 from .avoidance import (
     AvoidanceConfig,
@@ -86,10 +86,13 @@ class Scenario:
     measurement: MeasurementModel
     trajectories: TrajectoryTable
     _translation: object = field(repr=False)
-    _operators: dict = field(default_factory=dict, repr=False)
-    _onboards: weakref.WeakKeyDictionary = field(default_factory=weakref.WeakKeyDictionary,
-                                                 repr=False)
-    _loop_arguments: list = field(default_factory=list, repr=False)
+    _operators: dict = field(init=False, default_factory=dict, repr=False)
+    # caches, never shared by dataclasses.replace copies (init=False)
+    _constants: weakref.WeakKeyDictionary = field(init=False, repr=False,
+                                                  default_factory=weakref.WeakKeyDictionary)
+    _onboards: weakref.WeakKeyDictionary = field(init=False, repr=False,
+                                                 default_factory=weakref.WeakKeyDictionary)
+    _loop_arguments: list = field(init=False, repr=False, default_factory=list)
 
     @classmethod
     def build(cls, sonar: Sonar, *, world: WorldConfig | None = None,
@@ -233,7 +236,8 @@ def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
     available and not recording.
     """
     if compiled is None:
-        compiled = _engine.AVAILABLE and not record
+        compiled = (_engine.AVAILABLE and not record
+                    and type(policy) in onboard.COMPILED_POLICIES)
     if compiled:
         if record:
             raise ValueError("record=True needs the Python loop (compiled=False)")
@@ -303,12 +307,14 @@ def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
 
 
 def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> EpisodeResult:
-    from .onboard import compiled_onboard
-    onboard = compiled_onboard(scenario, policy)
+    # the loop's own onboard object per policy object: policies are not shared between
+    # concurrent episodes (the Python policies keep an encounter side too)
+    system = scenario._onboards.get(policy)
+    if system is None:
+        system = scenario._onboards[policy] = onboard.compiled_onboard(scenario, policy)
     if not scenario._loop_arguments:
         scenario._loop_arguments.append(_compiled_arguments(scenario))
     head, sensing = scenario._loop_arguments[0]
-    oracle = _oracle_arguments(policy)
     if obstacles.count:
         lateral, sag = obstacles.visible_width_points(ARC_POINTS)
         share = _strip_share(obstacles)
@@ -316,8 +322,8 @@ def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> Episod
         lateral = sag = np.zeros((0, ARC_POINTS))
         share = np.zeros(0)
     code, t, path, closest, interventions, pings, detected = _engine.episode(
-        onboard, *head, obstacles.x_m, obstacles.y_m, obstacles.radius_m, lateral, sag, share,
-        *sensing, *oracle, sensor_rng, motion_rng)
+        system, *head, obstacles.x_m, obstacles.y_m, obstacles.radius_m, lateral, sag, share,
+        *sensing, sensor_rng, motion_rng)
     return EpisodeResult(OUTCOMES[code], t, path, closest, interventions, pings, detected)
 
 
@@ -343,19 +349,6 @@ def _compiled_arguments(scenario: Scenario) -> tuple:
     return head, sensing
 
 
-def _oracle_arguments(policy: Policy) -> tuple:
-    """The oracle's tabulated paths (straight per heading error, one per turn), or dummies."""
-    dummy = np.zeros((1, 1))
-    if not isinstance(policy, OraclePolicy):
-        return dummy, dummy, dummy, dummy, 0.0, 1.0
-    straight_x, straight_y = (np.ascontiguousarray(a, dtype=float) for a in policy._straight)
-    turns_x, turns_y = (np.zeros((len(policy.actions), straight_x.shape[1])) for _ in range(2))
-    for i, (tx, ty) in policy._turns.items():
-        turns_x[i], turns_y[i] = tx, ty
-    return (straight_x, straight_y, turns_x, turns_y, float(policy.config.safety_margin_m),
-            float(OraclePolicy._ERROR_STEP_RAD))
-
-
 def _note_detections(grid, belief, pose, obstacles, near, detected):
     """Record, per obstacle, the range at which its near-side cell first exceeds p = 0.5.
 
@@ -372,7 +365,7 @@ def _note_detections(grid, belief, pose, obstacles, near, detected):
             continue
         dx, dy = xs[i] - pose.x_m, ys[i] - pose.y_m
         forward, left = dx * cos_h + dy * sin_h, dy * cos_h - dx * sin_h
-        rng_m = math.hypot(forward, left) - radii[i]
+        rng_m = math.sqrt(forward * forward + left * left) - radii[i]   # (as _engine)
         ring = int(rng_m // length)
         if rng_m < 0.0 or ring >= n_rings:
             continue

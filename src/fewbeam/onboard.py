@@ -23,6 +23,8 @@ True
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from . import _engine
@@ -62,7 +64,7 @@ class OnboardSystem:
         self.scenario = scenario
         self.policy = policy
         self.compiled = bool(compiled)
-        self._system = compiled_onboard(scenario, policy) if compiled else None
+        self._system = compiled_onboard(scenario, policy) if compiled else None   # its own state
         self.reset()
 
     def reset(self) -> None:
@@ -124,23 +126,66 @@ class OnboardSystem:
         return decision.action
 
 
-def compiled_onboard(scenario, policy: Policy):
-    """The compiled onboard object of (scenario, policy), built once and cached on the scenario.
+COMPILED_POLICIES = (NeverAvoidPolicy, ExpectedLossPolicy, SingleBeamReactionPolicy, OraclePolicy)
+"""Policy classes the compiled loop implements (exactly these classes, not subclasses)."""
 
-    Cached for as long as the policy object lives: a campaign batch makes its
-    own policies, so concurrent batches never share an onboard state, and a
-    finished batch's objects are freed with its policies.
+
+class PolicyConstants(NamedTuple):
+    """A policy's constants for the compiled loop (``_engine._Onboard.policy``).
+
+    Dummy arrays of the right rank stand in for what a policy does not use,
+    so that all policies share one compiled specialisation.  The settings are
+    the *policy's own* (its config, table and vehicle radius); the command
+    that executes an action uses the scenario's steering gain and turn-rate
+    limit, as the Python loop does.
     """
-    system = scenario._onboards.get(policy)
-    if system is None:
-        motion = _motion_arguments(scenario)
-        measurement = scenario.measurement.kernel_arguments()
-        arguments = policy_arguments(scenario, policy)
-        initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
-        cls = _engine.onboard_class(motion, measurement, arguments, initial)
-        system = scenario._onboards[policy] = cls(motion, measurement, arguments, initial,
-                                                  float(LOG_ODDS_LIMIT))
-    return system
+
+    kind: int
+    action_turn: np.ndarray
+    steering_gain: float
+    n_levels: int
+    max_turn: float
+    error_step: float
+    n_errors: int
+    q_by_error: np.ndarray
+    deviation: np.ndarray
+    unseen: np.ndarray
+    signs: np.ndarray
+    collision_cost: float
+    reversal_cost: float
+    clear_probability: float
+    u_zone: np.ndarray
+    threshold: float
+    turn_action: int
+    straight_x: np.ndarray
+    straight_y: np.ndarray
+    turns_x: np.ndarray
+    turns_y: np.ndarray
+    safety_margin: float
+    oracle_radius: float
+    oracle_step: float
+
+
+def compiled_onboard(scenario, policy: Policy):
+    """A new compiled onboard object (own belief, command and scratch) for (scenario, policy).
+
+    The constant arguments are built once per (scenario, policy object) and
+    shared; the state is not.
+    """
+    motion, constants = _constants(scenario, policy)
+    measurement = scenario.measurement.kernel_arguments()        # scratch of its own
+    initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
+    cls = _engine.onboard_class(motion, measurement, constants, initial)
+    return cls(motion, measurement, constants, initial, float(LOG_ODDS_LIMIT))
+
+
+def _constants(scenario, policy: Policy) -> tuple:
+    """(motion, PolicyConstants) of (scenario, policy), cached for as long as the policy lives."""
+    cached = scenario._constants.get(policy)
+    if cached is None:
+        cached = scenario._constants[policy] = (_motion_arguments(scenario),
+                                                policy_constants(scenario, policy))
+    return cached
 
 
 def _motion_arguments(scenario) -> tuple:
@@ -152,14 +197,9 @@ def _motion_arguments(scenario) -> tuple:
             np.stack([op._prior_entering.reshape(op.shape) for op in operators]))
 
 
-def policy_arguments(scenario, policy: Policy) -> tuple:
-    """A policy's constants as the compiled loop's tuple (see ``_engine._Onboard``).
-
-    Dummy arrays of the right rank stand in for what a policy does not use,
-    so that all policies share one compiled specialisation.
-    """
+def policy_constants(scenario, policy: Policy) -> PolicyConstants:
+    """A policy's constants as the compiled loop's :class:`PolicyConstants`."""
     from .episode import YAW_LEVELS
-    cfg, table, v = scenario.avoidance, scenario.trajectories, scenario.vehicle
     kind = {NeverAvoidPolicy: _engine.NEVER, ExpectedLossPolicy: _engine.EXPECTED_LOSS,
             SingleBeamReactionPolicy: _engine.SINGLE_BEAM, OraclePolicy: _engine.ORACLE}.get(
                 type(policy))
@@ -167,22 +207,41 @@ def policy_arguments(scenario, policy: Policy) -> tuple:
         raise TypeError(f"the compiled loop does not know {type(policy).__name__}; "
                         "run it with compiled=False")
     n_actions = len(policy.actions)
+    one = np.zeros((1, 1))
     q = np.zeros((1, n_actions, 1))
     deviation = unseen = np.zeros((1, n_actions))
     signs = np.zeros(n_actions)
-    u_zone, threshold, turn_action = np.zeros((1, 1)), 0.0, 0
+    u_zone, threshold, turn_action, n_errors = one, 0.0, 0, 1
+    c1 = reversal = clear = 0.0
+    straight_x = straight_y = turns_x = turns_y = one
+    margin, radius, step = 0.0, 0.0, 1.0
     if kind == _engine.EXPECTED_LOSS:
+        cfg = policy.config
         q = policy._q_by_error
         deviation = np.array(policy._deviation_by_error, dtype=float)
         unseen = np.array(policy._unseen_by_error, dtype=float)
         signs = np.array(policy._sign_list, dtype=float)
+        c1, reversal, clear = cfg.collision_cost, cfg.reversal_cost, cfg.clear_probability
+        n_errors = policy.table.errors_rad.size
     elif kind == _engine.SINGLE_BEAM:
         u_zone = policy._u
-        threshold, turn_action = float(cfg.reaction_threshold), int(policy._turn)
-    return (kind, np.array([a.turn for a in policy.actions], dtype=float),
-            float(cfg.steering_gain_per_s), YAW_LEVELS, float(v.max_turn_rate_rad_s),
-            HEADING_ERROR_STEP_RAD, int(table.errors_rad.size),
-            np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(deviation),
-            np.ascontiguousarray(unseen), signs, float(cfg.collision_cost),
-            float(cfg.reversal_cost), float(cfg.clear_probability),
-            np.ascontiguousarray(u_zone, dtype=float), threshold, turn_action)
+        threshold, turn_action = policy.config.reaction_threshold, policy._turn
+        n_errors = policy.table.errors_rad.size
+    elif kind == _engine.ORACLE:
+        straight_x, straight_y = policy._straight
+        turns_x = np.zeros((n_actions, straight_x.shape[1]))
+        turns_y = np.zeros_like(turns_x)
+        for i, (tx, ty) in policy._turns.items():
+            turns_x[i], turns_y[i] = tx, ty
+        margin, radius = policy.config.safety_margin_m, policy.vehicle_radius_m
+        step = OraclePolicy._ERROR_STEP_RAD
+    c = np.ascontiguousarray
+    return PolicyConstants(
+        int(kind), np.array([a.turn for a in policy.actions], dtype=float),
+        float(scenario.avoidance.steering_gain_per_s), YAW_LEVELS,
+        float(scenario.vehicle.max_turn_rate_rad_s), HEADING_ERROR_STEP_RAD, int(n_errors),
+        c(q, dtype=float), c(deviation, dtype=float), c(unseen, dtype=float), signs, float(c1),
+        float(reversal), float(clear), c(u_zone, dtype=float), float(threshold),
+        int(turn_action), c(straight_x, dtype=float), c(straight_y, dtype=float),
+        c(turns_x, dtype=float), c(turns_y, dtype=float), float(margin), float(radius),
+        float(step))

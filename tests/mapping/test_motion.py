@@ -279,15 +279,28 @@ def test_translation_bands_hold_every_entry_of_the_operator(grid, surge):
     np.testing.assert_array_equal(rebuilt.reshape(grid.size, grid.size), translation.toarray())
 
 
-@pytest.mark.parametrize("grid", [FINE, GAPPED], ids=lambda g: repr(g.shape))
-def test_factored_operator_is_the_product(grid):
-    motion = MotionDistribution(2.57, 0.1, 0.12, 0.01)
+@pytest.mark.parametrize("grid", [FINE, GAPPED, ONE_SECTOR], ids=lambda g: repr(g.shape))
+@pytest.mark.parametrize("surge", [2.57, -3.0, 0.0])
+def test_factored_operator_is_the_product(grid, surge):
+    motion = MotionDistribution(surge, 0.1, 0.12, 0.01)
     op = transition_operator(grid, 0.5, motion)
     rotation = sector_rotation(grid, 0.5, 0.12, 0.01)
     np.testing.assert_array_equal(op.factors[0], rotation)
     product = sparse.kron(sparse.csr_matrix(rotation), sparse.identity(grid.n_rings)) @ (
-        translation_operator(grid, 0.5, 2.57, 0.1))
+        translation_operator(grid, 0.5, surge, 0.1))
     np.testing.assert_allclose(op.matrix.toarray(), product.toarray(), rtol=0, atol=1e-15)
     belief = np.random.default_rng(3).random(grid.shape)
     np.testing.assert_allclose(op.predict(belief), op.predict_numpy(belief), rtol=1e-12,
                                atol=1e-15)
+
+
+def test_translation_bands_sum_duplicate_entries():
+    translation = translation_operator(COARSE, 0.5, 2.57, 0.1).tocoo()
+    half = translation.data / 2.0            # every entry stored twice, halves
+    doubled = sparse.coo_matrix((np.concatenate([half, half]),
+                                 (np.concatenate([translation.row, translation.row]),
+                                  np.concatenate([translation.col, translation.col]))),
+                                shape=translation.shape)
+    bands = translation_bands(doubled, COARSE.shape)
+    np.testing.assert_allclose(bands[0], translation_bands(translation, COARSE.shape)[0],
+                               rtol=1e-15, atol=1e-17)

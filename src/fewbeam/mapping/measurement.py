@@ -53,7 +53,7 @@ import math
 
 import numpy as np
 
-from .. import _llr_fast
+from .. import _kernels
 from .._validate import check_range
 from ..sonar import PingSimulator
 from .grid import PolarGrid
@@ -163,8 +163,8 @@ class MeasurementModel:
         scratch arrays, so that each user (an onboard system, a thread) has its own.
         """
         if self._fast is None:
-            self._fast = _llr_fast.prepare(self, LLR_LIMIT)
-        return _llr_fast.new_scratch(self._fast)
+            self._fast = _kernels.prepare_llr(self, LLR_LIMIT)
+        return _kernels.new_llr_scratch(self._fast)
 
     def log_likelihood_ratio(self, level_db: np.ndarray) -> np.ndarray:
         """LLR = ln p(z | occupied) − ln p(z | empty) for every cell, shape grid.shape.
@@ -177,15 +177,15 @@ class MeasurementModel:
     def llr_from_intensity(self, intensity: np.ndarray) -> np.ndarray:
         """As :meth:`log_likelihood_ratio`, from linear intensity (µPa²) — no dB round trip.
 
-        Uses the compiled kernel when available (:mod:`fewbeam._llr_fast`).
+        Uses the compiled kernel when available (:mod:`fewbeam._kernels`).
         """
         if intensity.shape != self._inv_background.shape:
             raise ValueError(f"ping shape {intensity.shape} does not match the sonar's "
                              f"{self._inv_background.shape} (beams, bins)")
-        if _llr_fast.AVAILABLE:
+        if _kernels.AVAILABLE:
             out = np.empty(self.grid.shape)
-            _llr_fast.llr_fast_jit(np.ascontiguousarray(intensity, dtype=float), out,
-                                   *self.kernel_arguments())
+            _kernels.log_likelihood_ratio(np.ascontiguousarray(intensity, dtype=float), out,
+                                          *self.kernel_arguments())
             return out
         return self.llr_from_intensity_numpy(intensity)
 

@@ -436,6 +436,7 @@ def translation_bands(translation: sparse.spmatrix, shape: tuple[int, int]) -> t
     """
     n_sectors, n_rings = shape
     coo = sparse.coo_matrix(translation)
+    coo.sum_duplicates()                     # one entry per (row, column): bands are assigned
     dst, row = np.divmod(coo.row, n_rings)
     src, col = np.divmod(coo.col, n_rings)
     pair = dst * n_sectors + src
@@ -446,7 +447,7 @@ def translation_bands(translation: sparse.spmatrix, shape: tuple[int, int]) -> t
         if pairs.size else 1
     bands = np.zeros((max(pairs.size, 1), width, n_rings))
     index = np.searchsorted(pairs, pair)
-    bands[index, offset - lo[index], row] = coo.data     # (each entry appears once in CSR)
+    bands[index, offset - lo[index], row] = coo.data
     if not pairs.size:
         return bands, np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64)
     return bands, (pairs // n_sectors).astype(np.int64), (pairs % n_sectors).astype(np.int64), lo

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fewbeam import _kernels, _llr_fast
+from fewbeam import _kernels
 from fewbeam.episode import Scenario
 from fewbeam.mapping.measurement import LLR_LIMIT
 from fewbeam.sonar import preset
@@ -52,17 +52,17 @@ def _pings(scenario):
 
 def test_llr_fast_matches_numpy(scenario):
     mm = scenario.measurement
-    state = _llr_fast.prepare(mm, LLR_LIMIT)
+    state = _kernels.prepare_llr(mm, LLR_LIMIT)
     out = np.empty(scenario.grid.shape)
     for name, intensity in _pings(scenario):
-        _llr_fast.llr_fast_jit(intensity, out, *state)
+        _kernels.log_likelihood_ratio(intensity, out, *state)
         assert np.isfinite(out).all(), name
         np.testing.assert_allclose(out, mm.llr_from_intensity_numpy(intensity), rtol=1e-4,
                                    atol=1e-4, err_msg=name)
 
 
 def test_exp_f32_matches_numpy():
-    exp = _elementwise(_llr_fast.exp_f32)
+    exp = _elementwise(_kernels.exp_f32)
     x = np.concatenate([np.linspace(-80.0, 80.0, 200_001),
                         np.random.default_rng(0).uniform(-80.0, 0.0, 100_000)]).astype(np.float32)
     got = exp(x).astype(np.float64)
@@ -73,7 +73,7 @@ def test_exp_f32_matches_numpy():
 
 
 def test_log_f32_matches_numpy():
-    log = _elementwise(_llr_fast.log_f32)
+    log = _elementwise(_kernels.log_f32)
     rng = np.random.default_rng(1)
     y = np.concatenate([10.0 ** rng.uniform(-37.0, 38.0, 200_000),
                         1.0 + np.linspace(0.0, 1e-3, 10_000),
