@@ -4,9 +4,14 @@ The pure-NumPy implementations in :mod:`fewbeam.sonar` and
 :mod:`fewbeam.mapping` are the reference; a NumPy call costs microseconds of
 overhead, and a ping or an onboard step is ~25 small calls.  When `numba` is
 installed (``pip install "fewbeam[fast]"``) the functions here fuse each hot
-path into one compiled loop that computes the same quantities in the same
-order; the tests run both paths and compare them.  Set the environment
-variable ``FEWBEAM_PURE_NUMPY=1`` to force the NumPy path.
+path into one compiled loop that computes the same quantities; where their
+arithmetic differs (float32 exponentials and logarithms, summation order) the
+differences are bounded in docs/model.md §8, and the tests run both paths and
+compare them.  Set the environment variable ``FEWBEAM_PURE_NUMPY=1`` to force
+the NumPy path.
+
+Every cached kernel and every helper it inlines live in this one file
+(see :func:`_jit`).
 """
 
 from __future__ import annotations
