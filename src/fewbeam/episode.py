@@ -93,6 +93,7 @@ class Scenario:
     _onboards: weakref.WeakKeyDictionary = field(init=False, repr=False,
                                                  default_factory=weakref.WeakKeyDictionary)
     _loop_arguments: list = field(init=False, repr=False, default_factory=list)
+    _motion: list = field(init=False, repr=False, default_factory=list)
 
     @classmethod
     def build(cls, sonar: Sonar, *, world: WorldConfig | None = None,

@@ -180,12 +180,14 @@ def compiled_onboard(scenario, policy: Policy):
 
 
 def _constants(scenario, policy: Policy) -> tuple:
-    """(motion, PolicyConstants) of (scenario, policy), cached for as long as the policy lives."""
-    cached = scenario._constants.get(policy)
-    if cached is None:
-        cached = scenario._constants[policy] = (_motion_arguments(scenario),
-                                                policy_constants(scenario, policy))
-    return cached
+    """(motion, PolicyConstants): the motion model once per scenario, the policy's
+    constants for as long as the policy object lives."""
+    if not scenario._motion:
+        scenario._motion.append(_motion_arguments(scenario))
+    constants = scenario._constants.get(policy)
+    if constants is None:
+        constants = scenario._constants[policy] = policy_constants(scenario, policy)
+    return scenario._motion[0], constants
 
 
 def _motion_arguments(scenario) -> tuple:
