@@ -10,7 +10,7 @@ import pytest
 
 from fewbeam import _kernels
 from fewbeam.episode import Scenario
-from fewbeam.mapping.measurement import LLR_LIMIT
+from fewbeam.mapping.measurement import LLR_LIMIT, MeasurementModel
 from fewbeam.sonar import preset
 from fewbeam.world import Pose
 
@@ -81,3 +81,55 @@ def test_log_f32_matches_numpy():
     got = log(y).astype(np.float64)
     want = np.log(y.astype(np.float64))
     assert np.max(np.abs(got - want) / np.maximum(1.0, np.abs(want))) < 1e-7
+
+
+@pytest.mark.parametrize("bearing_points, range_points, cell_multiple, fused", [
+    (4, 2, 1, True),        # the default: the fused layout, every point used
+    (3, 2, 1, True),        # fused with unused points
+    (8, 1, 1, True),        # fused, one range point: both tap groups alike
+    (5, 2, 1, False),       # more points than the fused layout holds
+    (4, 3, 1, False),
+    (4, 2, 2, False),       # cells of two bins: the taps do not advance one bin per ring
+])
+def test_llr_layouts_match_numpy(bearing_points, range_points, cell_multiple, fused):
+    sc = Scenario.build(preset("three"), cell_multiple=cell_multiple)
+    mm = MeasurementModel(sc.grid, sc.measurement.estimate,
+                          target_strength_db=sc.measurement.target_strength_db,
+                          bearing_points=bearing_points, range_points=range_points)
+    state = _kernels.prepare_llr(mm, LLR_LIMIT)
+    assert state[-1] == fused
+    blocked = _kernels.prepare_llr(mm, LLR_LIMIT, fused=False)
+    out = np.empty(sc.grid.shape)
+    out_blocked = np.empty(sc.grid.shape)
+    for name, intensity in _pings(sc):
+        _kernels.log_likelihood_ratio(intensity, out, *state)
+        assert np.isfinite(out).all(), name
+        _kernels.log_likelihood_ratio(intensity, out_blocked, *blocked)
+        # the two layouts sum in different orders: equal to rounding, even on extreme pings
+        np.testing.assert_allclose(out, out_blocked, rtol=1e-9, atol=1e-9, err_msg=name)
+        if name.startswith(("ping", "background")):
+            # (on the random-dB pings terms of up to 1e20 cancel, and any two summation
+            # orders, NumPy's included, differ by up to 0.1 nats there)
+            np.testing.assert_allclose(out, mm.llr_from_intensity_numpy(intensity), rtol=1e-4,
+                                       atol=1e-4, err_msg=name)
+
+
+def test_fused_layout_refused_where_it_does_not_fit():
+    sc = Scenario.build(preset("three"), cell_multiple=2)
+    with pytest.raises(ValueError, match="fused layout"):
+        _kernels.prepare_llr(sc.measurement, LLR_LIMIT, fused=True)
+
+
+def test_llr_scratch_copies_are_independent():
+    """Two users of one model's layouts (own scratch) get the same LLR as one alone."""
+    sc = Scenario.build(preset("three"))
+    first = sc.measurement.kernel_arguments()
+    second = sc.measurement.kernel_arguments()
+    pings = [intensity for _, intensity in _pings(sc)][:2]
+    alone = np.empty(sc.grid.shape)
+    _kernels.log_likelihood_ratio(pings[0], alone, *first)
+    out = np.empty(sc.grid.shape)
+    _kernels.log_likelihood_ratio(pings[1], out, *second)      # dirties only its own scratch
+    again = np.empty(sc.grid.shape)
+    _kernels.log_likelihood_ratio(pings[0], again, *first)
+    np.testing.assert_array_equal(alone, again)

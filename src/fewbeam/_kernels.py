@@ -31,6 +31,22 @@ except ImportError:  # pragma: no cover
 AVAILABLE = numba is not None
 """Whether the compiled kernels are in use."""
 
+ALIAS_CHECKS = 256
+"""How many run-time overlap checks LLVM may emit to vectorise one loop (its default is 8).
+
+numba cannot tell LLVM that two arrays do not overlap, so a loop that writes
+one array and reads others is vectorised behind checks of their address
+ranges, and not at all beyond the budget; the fused measurement pass reads 68
+rows.  Raising the budget is process-wide (it is an LLVM option, set when this
+module is imported) and changes no result: where arrays do overlap the checks
+take the scalar loop."""
+
+if numba is not None:  # pragma: no cover - depends on the environment
+    import llvmlite.binding
+
+    llvmlite.binding.set_option("fewbeam", f"-runtime-memory-check-threshold={ALIAS_CHECKS}")
+    llvmlite.binding.set_option("fewbeam", f"-vectorize-memory-check-threshold={ALIAS_CHECKS}")
+
 
 FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
 """fastmath without ``reassoc``: reassociation would fold the two-constant
@@ -164,61 +180,116 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
 # Computes the same quantity as
 # :meth:`fewbeam.mapping.measurement.MeasurementModel.llr_from_intensity_numpy`
 # (quadrature log-likelihood ratios, log-sum-exp over the quadrature, explaining
-# away across rings i−1..i+1, clamp, informative mask) about three times faster
-# than a straightforward compiled loop over the same layout (three-beam preset
-# on this 2-core Zen 1: ~39 µs instead of ~110 µs per call from Python):
+# away across rings i−1..i+1, clamp, informative mask) several times faster
+# than a straightforward compiled loop over the same layout:
 #
 # * layouts built once by :func:`prepare_llr`, padded so that every inner loop runs
 #   along contiguous rings with no remainder;
+# * for the usual quadrature (≤ 8 points per cell, ≤ 6 taps per point) and
+#   cells whose bins advance one per ring, the "fused" layout: one pass per
+#   sector computes each cell's eight ℓ, their maximum and their exponentials
+#   in registers (:func:`_cells_fused`), reading the taps as shifted slices of
+#   a zero-padded intensity row; other layouts take the blocked passes
+#   (:func:`_cells_blocked`) through scratch arrays;
 # * branch-free float32 ``exp`` and ``log`` (:func:`exp_f32`, :func:`log_f32`)
 #   that the compiler inlines and vectorizes, where the library calls stay scalar;
 # * the explaining-away denominator and Λ's logarithm merged into one logarithm
 #   per cell, with per-ring factors;
-# * loops that write one array each: LLVM vectorizes a loop only if its run-time
-#   aliasing checks stay within budget (numba cannot mark arrays ``noalias``),
-#   and ``error_model="numpy"`` so that a division does not add a branch.
+# * LLVM vectorizes a loop only if the run-time checks that its arrays do not
+#   overlap stay within budget (numba cannot mark arrays ``noalias``); the
+#   fused pass reads 68 rows, so the budget is raised (:data:`ALIAS_CHECKS`), and
+#   ``error_model="numpy"`` keeps divisions free of branches.
 #
 # The products accumulate in float64 as in the reference: float32 weights or
-# sums lose ~1e-3 where a strong echo meets weights close to one.  They are
-# now the largest cost (~10 µs, bound by loads on Zen 1).  Every exponential
-# is of an argument clamped to ±80, where the reference would underflow to
-# zero or overflow; that changes only values whose magnitude is beyond ~75
-# and which the ±``LLR_LIMIT`` clamp (50) maps to the same output.
+# sums lose ~1e-3 where a strong echo meets weights close to one (and are no
+# faster here).  Every exponential is of an argument clamped to ±80, where the
+# reference would underflow to zero or overflow; that changes only values whose
+# magnitude is beyond ~75 and which the ±``LLR_LIMIT`` clamp (50) maps to the
+# same output.
 
 _ROWS = 4
-"""Rows (sector × bearing point) per block of the product; the block is written out."""
+"""Rows (sector × bearing point) per block of the blocked product; the block is written out."""
 
 _TAPS = 3
-"""Taps (beam × bin) per pass of the product; the pass is written out."""
+"""Taps (beam × bin) per pass of the blocked product; the pass is written out."""
 
 _LANES = 8
 """Ring padding: one float32 AVX vector."""
+
+_FUSED_POINTS = 8
+"""Quadrature points per cell in the fused layout, in two groups of four with one tap set
+each: bearing points × range points up to 4 × 2, or up to 8 × 1."""
+
+_FUSED_TAPS = 6
+"""Taps (beam × bin) per quadrature point in the fused layout: three beams of two bins."""
+
+_PAD_LOG = -1e30
+"""ℓ of an unused point of the fused layout: its e^{ℓ − peak} is e^{−80} ≈ 2e-35 (the
+exponential's clamp), which a total of at least 1 does not resolve in float64."""
 
 _BIG_SHIFT = 40.0
 """Above this window maximum M the denominator is taken as M + ln π + ln(e^−M/π + others)
 rather than ln(1 + π e^M·others), so that no factor overflows float32."""
 
 
-def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps, ell, rel,
-             cells, rings, n_p, log_q, log_pi, limit):
-    """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
+@_inline
+def _cells_fused(g, const, taps, peak, total):
+    """Per cell its largest ℓ (``peak``) and Σ_q e^{ℓ_q − peak} (``total``), in one pass.
 
-    ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
-    ``out`` receives the LLR, shape (n_sectors, n_rings), nats.  All the other
-    arguments come from :func:`prepare_llr` (``x`` to ``rings`` are scratch); the
-    call allocates nothing.
+    ``g`` (n_sectors, 8, 6, n_pad) and ``const`` (n_sectors, 8, n_pad) are the
+    fused layout of :func:`prepare_llr`; ``taps`` (2, 6, n_pad) the normalised
+    intensities, group 0 for points 0–3 and group 1 for points 4–7.
     """
-    n_sectors, n_rings = out.shape
-    n_u, n_rows, n_taps, n_pad = g.shape
-    n_bins = intensity.shape[1]
-    for b in range(intensity.shape[0]):
-        for k in range(n_bins):
-            x[b * n_bins + k] = intensity[b, k] * inv_background[b * n_bins + k]
-    for u in range(n_u):
-        for t in range(n_taps):
-            for n in range(n_pad):
-                taps[u, t, n] = x[gather[u, t, n]]
+    n_sectors = g.shape[0]
+    n_pad = g.shape[3]
+    a = taps[0]
+    b = taps[1]
+    for s in range(n_sectors):
+        gs = g[s]
+        cs = const[s]
+        top = peak[s]
+        tot = total[s]
+        for n in range(n_pad):                 # vectorised along the rings
+            l0 = cs[0, n]
+            l1 = cs[1, n]
+            l2 = cs[2, n]
+            l3 = cs[3, n]
+            l4 = cs[4, n]
+            l5 = cs[5, n]
+            l6 = cs[6, n]
+            l7 = cs[7, n]
+            for t in range(_FUSED_TAPS):       # a constant count: unrolled before vectorising
+                xa = a[t, n]
+                xb = b[t, n]
+                l0 += gs[0, t, n] * xa
+                l1 += gs[1, t, n] * xa
+                l2 += gs[2, t, n] * xa
+                l3 += gs[3, t, n] * xa
+                l4 += gs[4, t, n] * xb
+                l5 += gs[5, t, n] * xb
+                l6 += gs[6, t, n] * xb
+                l7 += gs[7, t, n] * xb
+            pk = max(max(max(l0, l1), max(l2, l3)), max(max(l4, l5), max(l6, l7)))
+            top[n] = pk
+            tot[n] = ((np.float64(exp_f32(np.float32(l0 - pk)))
+                       + np.float64(exp_f32(np.float32(l1 - pk))))
+                      + (np.float64(exp_f32(np.float32(l2 - pk)))
+                         + np.float64(exp_f32(np.float32(l3 - pk))))
+                      + ((np.float64(exp_f32(np.float32(l4 - pk)))
+                          + np.float64(exp_f32(np.float32(l5 - pk))))
+                         + (np.float64(exp_f32(np.float32(l6 - pk)))
+                            + np.float64(exp_f32(np.float32(l7 - pk))))))
 
+
+@_inline
+def _cells_blocked(g, const, taps, ell, rel, peak, total, n_p):
+    """As :func:`_cells_fused` for the general layout, in passes through ``ell`` and ``rel``.
+
+    ``g`` (n_u, rows, taps, n_pad), ``const`` (n_u, rows, n_pad), ``taps``
+    (n_u, taps, n_pad); rows are sector × bearing point, padded to blocks of four.
+    """
+    n_sectors = peak.shape[0]
+    n_u, n_rows, n_taps, n_pad = g.shape
     # ℓ = const + Σ_taps g·x, in blocks of rows × taps so that the taps are loaded once
     for u in range(n_u):
         for r in range(0, n_rows, _ROWS):
@@ -248,10 +319,7 @@ def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps,
                     ell[u, r + 3, n] += (g[u, r + 3, t, n] * x0 + g[u, r + 3, t + 1, n] * x1
                                          + g[u, r + 3, t + 2, n] * x2)
 
-    # Λ = peak + ln Σ_q e^{ℓ_q − peak} − ln Q; the exponentials in one flat float32 pass
-    peak = cells[0]
-    total = cells[1]
-    scaled = cells[2]
+    # e^{ℓ_q − peak}: the exponentials in one flat float32 pass
     for s in range(n_sectors):          # on 1-D row views, which the compiler vectorises
         top = peak[s]
         top[:] = ell[0, s * n_p]
@@ -276,6 +344,15 @@ def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps,
             for n in range(n_pad):
                 total[s, n] += rel[s, q, n]
 
+
+@_inline
+def _explain_away(peak, total, scaled, rings, ring_params, out, log_q, log_pi, limit):
+    """LLR = Λ − ln[1 + π Σ_{k≠c} (e^{Λ_k} − 1)_+] per cell into ``out``, clamped and masked.
+
+    Λ = peak + ln total − ln Q from the cell stage; ``scaled`` and ``rings`` are scratch.
+    """
+    n_sectors, n_rings = out.shape
+    n_pad = peak.shape[1]
     # Explaining away over the positive parts P = max(Λ, 0).  Per ring a shift
     # R ≥ max P (max of peak, within ln Q), e^{P − R} = max(total·e^{peak − ln Q − R}, e^{−R});
     # rings n and R live at index n + 1, with zeros for the absent rings at both ends.
@@ -343,43 +420,119 @@ def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps,
             out[s, n] *= informative[n]
 
 
-def prepare_llr(model, limit: float) -> tuple:
+def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps, ell, rel,
+         cells, rings, n_p, log_q, log_pi, limit, row_width, margin, fused):
+    """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
+
+    ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
+    ``out`` receives the LLR, shape (n_sectors, n_rings), nats.  All the other
+    arguments come from :func:`prepare_llr` (``x`` to ``rings`` are scratch); the
+    call allocates nothing.
+    """
+    n_beams, n_bins = intensity.shape
+    for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
+        dst = x[b * row_width + margin:b * row_width + margin + n_bins]
+        inv = inv_background[b * n_bins:(b + 1) * n_bins]
+        src = intensity[b]
+        for k in range(n_bins):
+            dst[k] = src[k] * inv[k]
+    n_group, n_taps, n_pad = taps.shape
+    if gather.shape[2] == 1:            # tap t of group u at ring n is x[start + n]
+        for u in range(n_group):
+            for t in range(n_taps):
+                start = gather[u, t, 0]
+                dst = taps[u, t]
+                src = x[start:start + n_pad]
+                for n in range(n_pad):
+                    dst[n] = src[n]
+    else:
+        for u in range(n_group):
+            for t in range(n_taps):
+                for n in range(n_pad):
+                    taps[u, t, n] = x[gather[u, t, n]]
+    if fused:
+        _cells_fused(g, const, taps, cells[0], cells[1])
+    else:
+        _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
+    _explain_away(cells[0], cells[1], cells[2], rings, ring_params, out, log_q, log_pi, limit)
+
+
+def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
     """The arguments of :func:`_llr` after (intensity, out), built once per model.
 
     ``model`` is a :class:`~fewbeam.mapping.measurement.MeasurementModel`,
-    ``limit`` its ``LLR_LIMIT``.
+    ``limit`` its ``LLR_LIMIT``; ``fused``: the fused layout (None: where it fits;
+    True raises ``ValueError`` where it does not).
 
-    Rows (sector × bearing point) are padded to a multiple of four, taps to a
-    multiple of three and rings to a multiple of eight, with zero weights and
-    gathers of bin 0, so the blocked loops need no remainders; the window sums
-    see the padded rings as absent.
+    Rings are padded to a multiple of eight with zero weights; the window sums
+    see the padded rings as absent.  The fused layout (see the section comment)
+    is used where the model's quadrature and taps fit it; otherwise rows
+    (sector × bearing point) are padded to a multiple of four and taps to a
+    multiple of three, with zero weights and gathers of bin 0, so the blocked
+    loops need no remainders.
     """
     n_sectors, n_p, n_u = model._shape
     g = model._g
     n_taps, n_rings = g.shape[1], g.shape[2]
-    n_rows = n_sectors * n_p
-    rows_pad = -(-n_rows // _ROWS) * _ROWS
-    taps_pad = -(-n_taps // _TAPS) * _TAPS
+    n_beams, n_bins = model._inv_background.shape
     n_pad = -(-n_rings // _LANES) * _LANES
-    # the model's rows are (s·P + p)·U + u; here they are [u, s·P + p]
-    g_fast = np.zeros((n_u, rows_pad, taps_pad, n_pad))
-    g_fast[:, :n_rows, :n_taps, :n_rings] = (g.reshape(n_rows, n_u, n_taps, n_rings)
-                                             .transpose(1, 0, 2, 3))
-    const = np.zeros((n_u, rows_pad, n_pad))
-    const[:, :n_rows, :n_rings] = (model._const.reshape(n_sectors, n_p, n_u, n_rings)
-                                   .transpose(2, 0, 1, 3).reshape(n_u, n_rows, n_rings))
-    gather = np.zeros((n_u, taps_pad, n_pad), dtype=np.intp)
-    gather[:, :n_taps, :n_rings] = model._gather
+    first = model._first_bin                                     # (n_rings, n_u)
+    fits = (((n_u == 2 and n_p <= _FUSED_POINTS // 2) or (n_u == 1 and n_p <= _FUSED_POINTS))
+            and n_taps <= _FUSED_TAPS and n_rings > 1 and bool(np.all(np.diff(first, axis=0) == 1)))
+    if fused and not fits:
+        raise ValueError(f"the fused layout holds up to {_FUSED_POINTS} quadrature points and "
+                         f"{_FUSED_TAPS} taps per point, on cells one bin long; this model has "
+                         f"{n_p} x {n_u} points and {n_taps} taps")
+    fused = fits if fused is None else bool(fused)
     ring_params = np.zeros((3, n_pad))
     ring_params[0, :n_rings] = model._n_window_others
     ring_params[1, :n_rings] = model._informative_mask
     ring_params[2, :n_rings] = 1.0
-    scratch = (np.empty(model._inv_background_flat.size), np.empty((n_u, taps_pad, n_pad)),
-               np.empty((n_u, rows_pad, n_pad)),
-               np.empty((n_sectors, n_p * n_u, n_pad), dtype=np.float32),
-               np.empty((3, n_sectors, n_pad)), np.empty((9, n_pad + 2)))
+    if fused:
+        m = n_taps // n_beams - 1                                # bins per pulse, straddled
+        margin = max(0, -int(first.min()))
+        row_width = margin + max(n_bins, int(first[0].max()) + m + n_pad)
+        point = np.arange(n_p)[:, None] + (_FUSED_POINTS // 2) * np.arange(n_u)[None, :]  # (P, U)
+        g_fast = np.zeros((n_sectors, _FUSED_POINTS, _FUSED_TAPS, n_pad))
+        const = np.full((n_sectors, _FUSED_POINTS, n_pad), _PAD_LOG)
+        const[:, :, n_rings:] = 0.0
+        rows = g.reshape(n_sectors, n_p, n_u, n_taps, n_rings)
+        model_const = model._const.reshape(n_sectors, n_p, n_u, n_rings)
+        for p in range(n_p):
+            for u in range(n_u):
+                g_fast[:, point[p, u], :n_taps, :n_rings] = rows[:, p, u]
+                const[:, point[p, u], :n_rings] = model_const[:, p, u]
+        tap = np.arange(n_taps)
+        gather = np.full((2, _FUSED_TAPS, 1), margin, dtype=np.intp)   # unused taps: weight 0
+        for group in range(2):
+            u = min(group, n_u - 1)                              # one range point: both groups
+            gather[group, :n_taps, 0] = ((tap // (m + 1)) * row_width + margin
+                                         + first[0, u] + tap % (m + 1))
+        x = np.zeros(n_beams * row_width)
+        taps = np.zeros((2, _FUSED_TAPS, n_pad))
+        ell = np.zeros((1, 1, 1))
+        rel = np.zeros((1, 1, 1), dtype=np.float32)
+    else:
+        n_rows = n_sectors * n_p
+        rows_pad = -(-n_rows // _ROWS) * _ROWS
+        taps_pad = -(-n_taps // _TAPS) * _TAPS
+        # the model's rows are (s·P + p)·U + u; here they are [u, s·P + p]
+        g_fast = np.zeros((n_u, rows_pad, taps_pad, n_pad))
+        g_fast[:, :n_rows, :n_taps, :n_rings] = (g.reshape(n_rows, n_u, n_taps, n_rings)
+                                                 .transpose(1, 0, 2, 3))
+        const = np.zeros((n_u, rows_pad, n_pad))
+        const[:, :n_rows, :n_rings] = (model._const.reshape(n_sectors, n_p, n_u, n_rings)
+                                       .transpose(2, 0, 1, 3).reshape(n_u, n_rows, n_rings))
+        gather = np.zeros((n_u, taps_pad, n_pad), dtype=np.intp)
+        gather[:, :n_taps, :n_rings] = model._gather
+        margin, row_width = 0, n_bins
+        x = np.zeros(n_beams * n_bins)
+        taps = np.zeros((n_u, taps_pad, n_pad))
+        ell = np.zeros((n_u, rows_pad, n_pad))
+        rel = np.zeros((n_sectors, n_p * n_u, n_pad), dtype=np.float32)
+    scratch = (x, taps, ell, rel, np.zeros((3, n_sectors, n_pad)), np.zeros((9, n_pad + 2)))
     return (g_fast, const, gather, model._inv_background_flat, ring_params, *scratch, n_p,
-            model._log_q, model._log_pi, float(limit))
+            model._log_q, model._log_pi, float(limit), row_width, margin, fused)
 
 
 _SCRATCH = slice(5, 11)
@@ -387,8 +540,11 @@ _SCRATCH = slice(5, 11)
 
 
 def new_llr_scratch(arguments: tuple) -> tuple:
-    """:func:`prepare_llr`'s tuple with scratch arrays of its own, for a second concurrent user."""
-    own = tuple(np.empty_like(a) for a in arguments[_SCRATCH])
+    """:func:`prepare_llr`'s tuple with scratch arrays of its own, for a second concurrent user.
+
+    They start as zeros: the padding of the intensity rows must read as zero.
+    """
+    own = tuple(np.zeros_like(a) for a in arguments[_SCRATCH])
     return arguments[:_SCRATCH.start] + own + arguments[_SCRATCH.stop:]
 
 

@@ -122,6 +122,7 @@ class MeasurementModel:
         valid = (bins >= 0) & (bins < n_bins) & (ranges[..., None] >= sim.sonar.min_range_m)
         weight = np.where(valid, weight, 0.0)
         self._bins = np.clip(bins, 0, n_bins - 1)                               # (N, U, T)
+        self._first_bin = first                            # (N, U), unclipped: may be < 0 or ≥ K
 
         # Pattern gain of every beam at every quadrature bearing: (S, P, B).
         gain = np.stack([beam.intensity(bearing, 0.0) for beam in sim.sonar.beams], axis=-1)
