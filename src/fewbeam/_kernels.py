@@ -226,7 +226,6 @@ _FUSED_TAPS = 6
 _PAD_LOG = -1e30
 """ℓ of an unused point of the fused layout: its e^{ℓ − peak} is e^{−80} ≈ 2e-35 (the
 exponential's clamp), which a total of at least 1 does not resolve in float64."""
-
 _BIG_SHIFT = 40.0
 """Above this window maximum M the denominator is taken as M + ln π + ln(e^−M/π + others)
 rather than ln(1 + π e^M·others), so that no factor overflows float32."""
@@ -556,13 +555,13 @@ log_likelihood_ratio = _jit(_llr, fastmath=FASTMATH, error_model="numpy")
 def _bayes_update(belief, llr, limit, scratch, out):
     """Log-odds update with clamping, into ``out``; see fewbeam.mapping.update.bayes_update.
 
-    In odds: o' = clamp(o·e^{LLR}, e^{−L}, e^{L}), p' = o'/(1 + o'), which is
-    logit p' = clamp(logit p + LLR, −L, L) with one exponential per cell.
-    ``out`` may be ``belief``; ``scratch`` (same shape) must be neither.  The
-    exponentials are taken in float32 (:func:`exp_f32`, relative error < 2e-7
-    on the odds, against ~1e-16 for a float64 exp at three times the cost) in
-    a first pass of their own: that loop and the arithmetic loop each
-    vectorise, the fused loop does not.
+    With g = e^{LLR}: p' = p·g / (1 − p + p·g), clamped to [σ(−L), σ(L)], which
+    is logit p' = clamp(logit p + LLR, −L, L) (σ is monotone) with one
+    exponential and one division per cell.  ``out`` may be ``belief``;
+    ``scratch`` (same shape) must be neither.  The exponentials are taken in
+    float32 (:func:`exp_f32`, relative error < 2e-7 on the odds, against ~1e-16
+    for a float64 exp at three times the cost) in a first pass of their own:
+    that loop and the arithmetic loop each vectorise, the fused loop does not.
     """
     flat_b = belief.ravel()
     flat_l = llr.ravel()
@@ -570,14 +569,12 @@ def _bayes_update(belief, llr, limit, scratch, out):
     gain = scratch.ravel()
     lo = 1.0 / (1.0 + math.exp(limit))
     hi = 1.0 / (1.0 + math.exp(-limit))
-    odds_lo = math.exp(-limit)
-    odds_hi = math.exp(limit)
     for i in range(flat_b.size):
         gain[i] = exp_f32(np.float32(min(max(flat_l[i], -2.0 * limit), 2.0 * limit)))
     for i in range(flat_b.size):
         p = min(max(flat_b[i], lo), hi)
-        odds = min(max(p / (1.0 - p) * gain[i], odds_lo), odds_hi)
-        flat_o[i] = odds / (1.0 + odds)
+        weighted = p * gain[i]
+        flat_o[i] = min(max(weighted / (1.0 - p + weighted), lo), hi)
 
 
 def _csr_predict(data, indices, indptr, belief_flat, prior_entering, out):
@@ -601,21 +598,57 @@ def _factored_predict(bands, dst, src, offset, rotation, belief, prior_entering,
     for p in range(n_pairs):          # contiguous 1-D slices: the loops vectorise
         acc = scratch[dst[p]]
         row = belief[src[p]]
-        for w in range(width):
+        w = 0
+        while w + 4 <= width:         # four diagonals at a time where all four are inside
             shift = offset[p] + w
-            lo, hi = max(0, -shift), min(n, n - shift)
-            a, band, source = acc[lo:hi], bands[p, w, lo:hi], row[lo + shift:hi + shift]
-            for i in range(hi - lo):
-                a[i] += band[i] * source[i]
+            lo, hi = max(0, -shift), min(n, n - shift - 3)
+            if hi > lo:
+                a = acc[lo:hi]
+                b0, b1 = bands[p, w, lo:hi], bands[p, w + 1, lo:hi]
+                b2, b3 = bands[p, w + 2, lo:hi], bands[p, w + 3, lo:hi]
+                r0, r1 = row[lo + shift:hi + shift], row[lo + shift + 1:hi + shift + 1]
+                r2, r3 = row[lo + shift + 2:hi + shift + 2], row[lo + shift + 3:hi + shift + 3]
+                for i in range(hi - lo):
+                    a[i] += b0[i] * r0[i] + b1[i] * r1[i] + b2[i] * r2[i] + b3[i] * r3[i]
+            else:
+                lo, hi = 0, 0
+            for k in range(4):        # the few cells near the ends that some diagonals miss
+                band = bands[p, w + k]
+                s = shift + k
+                for i in range(max(0, -s), min(lo, n - s)):
+                    acc[i] += band[i] * row[i + s]
+                for i in range(max(hi, max(0, -s)), min(n, n - s)):
+                    acc[i] += band[i] * row[i + s]
+            w += 4
+        for k in range(w, width):
+            band = bands[p, k]
+            s = offset[p] + k
+            for i in range(max(0, -s), min(n, n - s)):
+                acc[i] += band[i] * row[i + s]
     for d in range(n_sectors):
         row = out[d]
-        row[:] = prior_entering[d]
-        for s in range(n_sectors):
-            r = rotation[d, s]
-            if r != 0.0:
-                moved = scratch[s]
+        base = prior_entering[d]
+        r = rotation[d]
+        s = 0
+        while s + 2 <= n_sectors:     # two sectors per pass
+            r0, r1 = r[s], r[s + 1]
+            m0, m1 = scratch[s], scratch[s + 1]
+            if s == 0:
                 for i in range(n):
-                    row[i] += r * moved[i]
+                    row[i] = base[i] + r0 * m0[i] + r1 * m1[i]
+            else:
+                for i in range(n):
+                    row[i] += r0 * m0[i] + r1 * m1[i]
+            s += 2
+        if s < n_sectors:
+            r0 = r[s]
+            m0 = scratch[s]
+            if s == 0:
+                for i in range(n):
+                    row[i] = base[i] + r0 * m0[i]
+            else:
+                for i in range(n):
+                    row[i] += r0 * m0[i]
 
 
 echo_intensity = _jit(_echo_intensity)
