@@ -373,50 +373,39 @@ def _explain_away(peak, total, scaled, rings, ring_params, out, log_q, log_pi, l
         floor[n] = exp_f32(np.float32(-ring_max[n + 1]))
     for s in range(n_sectors):
         for n in range(n_pad):
-            scaled[s, n] = max(
-                total[s, n] * exp_f32(np.float32(peak[s, n] - log_q - ring_max[n + 1])), floor[n])
-    for s in range(n_sectors):
-        for n in range(n_pad):
-            ring_sum[n + 1] += scaled[s, n] * valid[n]
+            e = max(total[s, n] * exp_f32(np.float32(peak[s, n] - log_q - ring_max[n + 1])),
+                    floor[n])
+            scaled[s, n] = e
+            ring_sum[n + 1] += e * valid[n]
 
     # others = Σ_{k≠c} e^{P_k − M} − (|W| − 1)·e^{−M} over the window's shift M, and
     # LLR = Λ − ln(1 + π e^M·others) = peak − a + ln(total / max(b + c·others, b)), with
-    # a, b, c per ring chosen so that nothing overflows float32.  One array written per
-    # loop: more would exceed the compiler's budget of run-time aliasing checks.
-    shift = rings[3]
-    e_minus = rings[4]
-    a = rings[5]
-    b = rings[6]
-    b_window = rings[7]
-    c_here = rings[8]
+    # a, b, c per ring chosen so that nothing overflows float32.
+    a = rings[3]
+    b = rings[4]
+    b_window = rings[5]
+    c_here = rings[6]
     n_window_others = ring_params[0]
     informative = ring_params[1]
     pi = math.exp(log_pi)
     for n in range(n_rings):
-        shift[n] = max(max(ring_max[n], ring_max[n + 1]), ring_max[n + 2])
-    for n in range(n_rings):
-        e_minus[n] = exp_f32(np.float32(-shift[n]))
-    for n in range(n_rings):
-        a[n] = log_q + (shift[n] + log_pi if shift[n] > _BIG_SHIFT else 0.0)
-    for n in range(n_rings):
-        b[n] = e_minus[n] / pi if shift[n] > _BIG_SHIFT else 1.0
-    for n in range(n_rings):
-        c = 1.0 if shift[n] > _BIG_SHIFT else pi / e_minus[n]
-        c_here[n] = c * exp_f32(np.float32(ring_max[n + 1] - shift[n]))
-    for n in range(n_rings):
-        c = 1.0 if shift[n] > _BIG_SHIFT else pi / e_minus[n]
-        window = (ring_sum[n] * exp_f32(np.float32(ring_max[n] - shift[n]))
-                  + ring_sum[n + 1] * exp_f32(np.float32(ring_max[n + 1] - shift[n]))
-                  + ring_sum[n + 2] * exp_f32(np.float32(ring_max[n + 2] - shift[n])))
-        b_window[n] = b[n] + c * (window - n_window_others[n] * e_minus[n])
+        shift = max(max(ring_max[n], ring_max[n + 1]), ring_max[n + 2])
+        e_minus = exp_f32(np.float32(-shift))
+        big = shift > _BIG_SHIFT
+        a[n] = log_q + (shift + log_pi if big else 0.0)
+        b_ring = e_minus / pi if big else 1.0
+        b[n] = b_ring
+        c = 1.0 if big else pi / e_minus
+        here = exp_f32(np.float32(ring_max[n + 1] - shift))
+        c_here[n] = c * here
+        window = (ring_sum[n] * exp_f32(np.float32(ring_max[n] - shift)) + ring_sum[n + 1] * here
+                  + ring_sum[n + 2] * exp_f32(np.float32(ring_max[n + 2] - shift)))
+        b_window[n] = b_ring + c * (window - n_window_others[n] * e_minus)
     for s in range(n_sectors):
         for n in range(n_rings):
             denom = max(b_window[n] - c_here[n] * scaled[s, n], b[n])
             value = (peak[s, n] - a[n]) + log_f32(np.float32(total[s, n] / denom))
-            out[s, n] = min(max(value, -limit), limit)
-    for s in range(n_sectors):
-        for n in range(n_rings):
-            out[s, n] *= informative[n]
+            out[s, n] = min(max(value, -limit), limit) * informative[n]
 
 
 def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps, ell, rel,
@@ -529,7 +518,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
         taps = np.zeros((n_u, taps_pad, n_pad))
         ell = np.zeros((n_u, rows_pad, n_pad))
         rel = np.zeros((n_sectors, n_p * n_u, n_pad), dtype=np.float32)
-    scratch = (x, taps, ell, rel, np.zeros((3, n_sectors, n_pad)), np.zeros((9, n_pad + 2)))
+    scratch = (x, taps, ell, rel, np.zeros((3, n_sectors, n_pad)), np.zeros((7, n_pad + 2)))
     return (g_fast, const, gather, model._inv_background_flat, ring_params, *scratch, n_p,
             model._log_q, model._log_pi, float(limit), row_width, margin, fused)
 
