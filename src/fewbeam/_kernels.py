@@ -640,7 +640,250 @@ def _factored_predict(bands, dst, src, offset, rotation, belief, prior_entering,
                     row[i] += r0 * m0[i]
 
 
+# --------------------------------------------------------------------------- the loop
+# The vehicle's onboard step and the whole episode, compiled (see fewbeam._engine).
+# They live here, with the kernels they call, so that numba's on-disk cache is
+# invalidated when any of them changes.
+
+NEVER, EXPECTED_LOSS, SINGLE_BEAM, ORACLE = range(4)
+"""Policy kinds the compiled loop knows."""
+
+
+def _matvec(rows, vector, out):
+    """out[a] = rows[a] · vector (compiled with fastmath: vector lanes; both loops call it)."""
+    for a in range(rows.shape[0]):
+        acc = 0.0
+        for j in range(vector.size):
+            acc += rows[a, j] * vector[j]
+        out[a] = acc
+
+
+def _command_level(choice, heading, action_turn, steering_gain, max_turn, n_levels):
+    """Quantised yaw-rate level of an action (avoidance.yaw_rate_command + Scenario.yaw_level)."""
+    if action_turn[choice] == 0.0:
+        error = (heading + math.pi) % (2.0 * math.pi) - math.pi
+        command = max(-max_turn, min(max_turn, -steering_gain * error))
+    else:
+        command = action_turn[choice] * max_turn
+    frac = (command + max_turn) / (2.0 * max_turn)
+    return int(round(min(max(frac, 0.0), 1.0) * (n_levels - 1)))
+
+
+def _onboard_update(motion, measurement, level, belief, predicted, llr, scratch,
+                    log_odds_limit, intensity):
+    """Predict ``belief`` with yaw level ``level`` (none if < 0), then the Bayes update with a ping.
+
+    ``motion`` = (translation bands, their destination and source sectors and
+    ring offsets, rotation block per yaw level, prior·entering per level)
+    (see motion.translation_bands); ``measurement`` = :func:`prepare_llr`'s
+    tuple; ``predicted``, ``llr`` and ``scratch`` are scratch of the belief's
+    shape.  ``belief`` is updated in place.
+    """
+    bands, dst, src, offset, rotation, prior_entering = motion
+    source = belief
+    if level >= 0:
+        factored_predict(bands, dst, src, offset, rotation[level], belief, prior_entering[level],
+                         scratch, predicted)
+        source = predicted
+    log_likelihood_ratio(intensity, llr, *measurement)
+    bayes_update(source, llr, log_odds_limit, scratch, belief)
+
+
+def _onboard_decide(c, belief, p_actions, risk, last_sign, heading):
+    """(action index, encounter side) for the belief and heading; see avoidance's policies.
+
+    ``c`` is the policy's ``onboard.PolicyConstants``; ``last_sign`` the side
+    of the current encounter (−1, 0, +1); ``p_actions`` and ``risk`` scratch of
+    one value per action.
+    """
+    choice = 0
+    if c.kind == EXPECTED_LOSS or c.kind == SINGLE_BEAM:
+        error = (heading + math.pi) % (2.0 * math.pi) - math.pi
+        k = int(round(error / c.error_step)) + (c.n_errors - 1) // 2
+        k = min(max(k, 0), c.n_errors - 1)
+        flat = belief.ravel()
+        p = p_actions
+        if c.kind == EXPECTED_LOSS:
+            matvec(c.q_by_error[k], flat, p)
+            for a in range(p.size):
+                reversal = c.reversal_cost if c.signs[a] * last_sign < 0.0 else 0.0
+                risk[a] = (c.deviation[k, a] + reversal
+                           + c.collision_cost * (p[a] + c.unseen[k, a]))
+            for a in range(1, p.size):
+                if risk[a] < risk[choice]:
+                    choice = a
+            if choice:
+                last_sign = c.signs[choice]
+            elif p[0] + c.unseen[k, 0] < c.clear_probability:
+                last_sign = 0.0
+        else:
+            matvec(c.u_zone[k:k + 1], flat, p)
+            p1 = min(p[0], 1.0 - 1e-12)
+            if p1 / (1.0 - p1) > c.threshold:
+                choice = c.turn_action
+    return choice, last_sign
+
+
+def _episode(state, start, length_m, width_m, time_limit_s, interval_s, substeps, surge_m_s,
+             surge_bias, surge_noise, yaw_bias, yaw_noise, vehicle_radius, ox, oy, oradius,
+             lateral, sag, share, rayleigh, background, amplitude_scale, h_gain_sl, az_origin,
+             az_step, absorption_per_m, r0, bin_length, m, sector_lo, sector_hi, cell_length,
+             sensor_rng, motion_rng):
+    """One episode; returns (outcome code, time, path, closest, interventions, pings, detected).
+
+    The loop of episode.run_episode, step for step (see there).  ``state`` =
+    (motion, measurement, policy constants, initial belief, belief, predicted,
+    llr, scratch, p_actions, risk, log_odds_limit): see :func:`_onboard_update`
+    and :func:`_onboard_decide`; the belief and scratch are overwritten.
+    """
+    (motion, measurement, pc, initial, belief, predicted, llr, scratch, p_actions, risk,
+     log_odds_limit) = state
+    kind, action_turn, n_levels, max_turn = pc.kind, pc.action_turn, pc.n_levels, pc.max_turn
+    needs_sonar = kind == EXPECTED_LOSS or kind == SINGLE_BEAM
+    n_beams, n_bins = background.shape
+    n_sectors, n_rings = initial.shape
+    n_obstacles = ox.size
+    n_actions = action_turn.size
+    x, y, heading = start[0], start[1], start[2]
+    belief[:] = initial
+    level = -1
+    last_sign = 0.0
+    detected = np.full(n_obstacles, np.nan)
+    detect_beyond = (n_rings * cell_length + oradius + 1.0) ** 2
+    contact = oradius + vehicle_radius
+    closest = math.inf
+    path = 0.0
+    interventions = 0
+    t = 0.0
+    pings = 0
+    outcome = 3
+    dt = interval_s / substeps
+    intensity = np.empty((n_beams, n_bins))
+    while t < time_limit_s:
+        if needs_sonar:
+            # 1. the ping, from the true pose (PingSimulator.ping)
+            echo = echo_intensity(ox, oy, lateral, sag, share, x, y, heading, h_gain_sl,
+                                  az_origin, az_step, absorption_per_m, r0, bin_length, n_bins, m)
+            if rayleigh:
+                intensity = sensor_rng.standard_exponential((n_beams, n_bins))
+                for b in range(n_beams):
+                    for k in range(n_bins):
+                        intensity[b, k] *= background[b, k] + echo[b, k]
+            else:
+                re = sensor_rng.standard_normal((n_beams, n_bins))
+                im = sensor_rng.standard_normal((n_beams, n_bins))
+                for b in range(n_beams):
+                    for k in range(n_bins):
+                        a = math.sqrt(echo[b, k]) + amplitude_scale[b, k] * re[b, k]
+                        c = amplitude_scale[b, k] * im[b, k]
+                        intensity[b, k] = a * a + c * c
+            # 2.–3. predict and update; the first detection of each obstacle's near side
+            onboard_update(motion, measurement, level, belief, predicted, llr, scratch,
+                           log_odds_limit, intensity)
+            ch, sh = math.cos(heading), math.sin(heading)
+            for i in range(n_obstacles):
+                if detected[i] == detected[i]:
+                    continue
+                dx, dy = ox[i] - x, oy[i] - y
+                if dx * dx + dy * dy > detect_beyond[i]:
+                    continue                    # out of the grid's range: cannot be detected
+                forward, left = dx * ch + dy * sh, dy * ch - dx * sh
+                rng_m = math.sqrt(forward * forward + left * left) - oradius[i]
+                ring = int(rng_m // cell_length)
+                if rng_m < 0.0 or ring >= n_rings:
+                    continue
+                azimuth = math.atan2(left, forward)
+                j = -1
+                while j + 1 < n_sectors and sector_lo[j + 1] <= azimuth:
+                    j += 1
+                if j >= 0 and azimuth < sector_hi[j] and belief[j, ring] > 0.5:
+                    detected[i] = rng_m
+        pings += 1
+
+        # 4. decide
+        if needs_sonar:
+            choice, last_sign = onboard_decide(pc, belief, p_actions, risk, last_sign, heading)
+        else:
+            choice = 0
+            if kind == ORACLE and n_obstacles:
+                best = -math.inf
+                ch, sh = math.cos(heading), math.sin(heading)
+                for a in range(n_actions):
+                    if action_turn[a] == 0.0:       # steering to the goal: per heading error
+                        error = (heading + math.pi) % (2.0 * math.pi) - math.pi
+                        k = int(round(error / pc.oracle_step)) + (pc.straight_x.shape[0] - 1) // 2
+                        lx, ly = pc.straight_x[k], pc.straight_y[k]
+                    else:
+                        lx, ly = pc.turns_x[a], pc.turns_y[a]
+                    gap = math.inf
+                    for p in range(lx.size):
+                        px = x + ch * lx[p] - sh * ly[p]
+                        py = y + sh * lx[p] + ch * ly[p]
+                        for i in range(n_obstacles):
+                            d = (math.hypot(px - ox[i], py - oy[i]) - oradius[i]
+                                 - pc.oracle_radius)
+                            if d < gap:
+                                gap = d
+                    if a == 0 and gap > pc.safety_margin:
+                        break
+                    if gap > best:
+                        best = gap
+                        choice = a
+        level = command_level(choice, heading, action_turn, pc.steering_gain, max_turn, n_levels)
+        if choice:
+            interventions += 1
+        command = -max_turn + 2.0 * max_turn * level / (n_levels - 1)
+
+        # 5. the true vehicle (vehicle.step), and contact at every sub-step
+        command = min(max(command, -max_turn), max_turn)
+        surge = np.full(substeps, surge_m_s + surge_bias)
+        yaw = np.full(substeps, command + yaw_bias)
+        if surge_noise > 0.0:
+            surge += surge_noise * motion_rng.standard_normal(substeps)
+        if yaw_noise > 0.0:
+            yaw += yaw_noise * motion_rng.standard_normal(substeps)
+        travelled = 0.0
+        for s in range(substeps):
+            v = max(surge[s], 0.0)
+            dh = yaw[s] * dt
+            if abs(dh) < 1e-9:
+                dist = v * dt
+                mid = heading + 0.5 * dh
+                x, y = x + dist * math.cos(mid), y + dist * math.sin(mid)
+            else:
+                radius = v / yaw[s]
+                x, y = (x + radius * (math.sin(heading + dh) - math.sin(heading)),
+                        y - radius * (math.cos(heading + dh) - math.cos(heading)))
+            heading = heading + dh
+            travelled += v * dt
+            for i in range(n_obstacles):
+                dx, dy = x - ox[i], y - oy[i]
+                reach = closest + contact[i]
+                if reach > 0.0 and dx * dx + dy * dy > reach * reach * (1.0 + 1e-9):
+                    continue                    # farther than the closest approach so far
+                gap = math.hypot(dx, dy) - contact[i]
+                if gap < closest:
+                    closest = gap
+        path += travelled
+        t += interval_s
+        if n_obstacles and closest < 0.0:
+            outcome = 1
+            break
+        if x >= length_m:
+            outcome = 0
+            break
+        if not (0.0 <= y <= width_m) or x < 0.0:
+            outcome = 2
+            break
+    return outcome, t, path, closest, interventions, pings, detected
+
+
 echo_intensity = _jit(_echo_intensity)
 bayes_update = _jit(_bayes_update, fastmath=FASTMATH)
 csr_predict = _jit(_csr_predict)
 factored_predict = _jit(_factored_predict)
+matvec = _jit(_matvec, fastmath=True)
+command_level = _jit(_command_level)
+onboard_update = _jit(_onboard_update)
+onboard_decide = _jit(_onboard_decide)
+episode = _jit(_episode)

@@ -310,9 +310,9 @@ def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
 def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> EpisodeResult:
     # the loop's own onboard object per policy object: policies are not shared between
     # concurrent episodes (the Python policies keep an encounter side too)
-    system = scenario._onboards.get(policy)
-    if system is None:
-        system = scenario._onboards[policy] = onboard.compiled_onboard(scenario, policy)
+    state = scenario._onboards.get(policy)
+    if state is None:
+        state = scenario._onboards[policy] = onboard.loop_state(scenario, policy)
     if not scenario._loop_arguments:
         scenario._loop_arguments.append(_compiled_arguments(scenario))
     head, sensing = scenario._loop_arguments[0]
@@ -323,7 +323,7 @@ def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> Episod
         lateral = sag = np.zeros((0, ARC_POINTS))
         share = np.zeros(0)
     code, t, path, closest, interventions, pings, detected = _engine.episode(
-        system, *head, obstacles.x_m, obstacles.y_m, obstacles.radius_m, lateral, sag, share,
+        state, *head, obstacles.x_m, obstacles.y_m, obstacles.radius_m, lateral, sag, share,
         *sensing, sensor_rng, motion_rng)
     return EpisodeResult(OUTCOMES[code], t, path, closest, interventions, pings, detected)
 

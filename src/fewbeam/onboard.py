@@ -179,6 +179,21 @@ def compiled_onboard(scenario, policy: Policy):
     return cls(motion, measurement, constants, initial, float(LOG_ODDS_LIMIT))
 
 
+def loop_state(scenario, policy: Policy) -> tuple:
+    """The compiled episode loop's onboard state for (scenario, policy), see ``_kernels._episode``.
+
+    A tuple rather than the compiled object of :func:`compiled_onboard`, so
+    that the loop can be cached on disk; constants shared, state its own.
+    """
+    motion, constants = _constants(scenario, policy)
+    measurement = scenario.measurement.kernel_arguments()        # scratch of its own
+    initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
+    n_actions = constants.action_turn.size
+    return (motion, measurement, constants, initial, initial.copy(), initial.copy(),
+            np.zeros_like(initial), np.zeros_like(initial), np.zeros(n_actions),
+            np.zeros(n_actions), float(LOG_ODDS_LIMIT))
+
+
 def _constants(scenario, policy: Policy) -> tuple:
     """(motion, PolicyConstants): the motion model once per scenario, the policy's
     constants for as long as the policy object lives."""
