@@ -117,15 +117,8 @@ class Scenario:
                               prior=prior)
         measurement = MeasurementModel(grid, simulator(sonar, estimate),
                                        target_strength_db=ts_assumed)
-        translation = translation_operator(grid, sonar.ping_interval_s, vehicle.surge_m_s,
-                                           vehicle.assumed_surge_std_m_s)
-        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7A11]))
-        trajectories = TrajectoryTable.build(
-            grid, avoidance, surge_m_s=vehicle.surge_m_s,
-            surge_std_m_s=vehicle.assumed_surge_std_m_s,
-            max_turn_rate_rad_s=vehicle.max_turn_rate_rad_s,
-            yaw_rate_std_rad_s=vehicle.assumed_yaw_rate_std_rad_s,
-            disc_radius_m=vehicle.radius_m + avoidance.safety_margin_m, rng=rng)
+        translation, trajectories = _motion_tables(grid, sonar.ping_interval_s, vehicle,
+                                                   avoidance, seed)
         return cls(sonar, world, truth, estimate, vehicle, avoidance, ts_true, ts_assumed, grid,
                    measurement, trajectories, translation)
 
@@ -220,6 +213,48 @@ class EpisodeResult:
     @property
     def collided(self) -> bool:
         return self.outcome == "collision"
+
+
+_TABLES: dict = {}
+"""Translation operators and trajectory tables of recent scenarios, by the values they depend on."""
+
+_TABLES_KEPT = 16
+"""How many :data:`_TABLES` entries a process keeps (~1–2 MB each)."""
+
+
+def _motion_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: AvoidanceConfig,
+                   seed: int) -> tuple:
+    """(translation operator, trajectory table) of a scenario, built once per distinct inputs.
+
+    Most settings of an experiment (obstacle count or size, the true surge or
+    yaw-rate bias) leave the grid, the assumed motion and the avoidance
+    configuration unchanged, and these two take most of a scenario's ~1 s
+    build; they depend on nothing else (the Monte Carlo of the trajectories has
+    its own seed), and both are only read afterwards.
+    """
+    key = (grid.sector_edges_rad.tobytes(), grid.cell_length_m, grid.n_rings, grid.prior,
+           float(interval_s), vehicle.surge_m_s, vehicle.assumed_surge_std_m_s,
+           vehicle.max_turn_rate_rad_s, vehicle.assumed_yaw_rate_std_rad_s, vehicle.radius_m,
+           avoidance, int(seed))
+    tables = _TABLES.get(key)
+    if tables is None:
+        translation = translation_operator(grid, interval_s, vehicle.surge_m_s,
+                                           vehicle.assumed_surge_std_m_s)
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7A11]))
+        trajectories = TrajectoryTable.build(
+            grid, avoidance, surge_m_s=vehicle.surge_m_s,
+            surge_std_m_s=vehicle.assumed_surge_std_m_s,
+            max_turn_rate_rad_s=vehicle.max_turn_rate_rad_s,
+            yaw_rate_std_rad_s=vehicle.assumed_yaw_rate_std_rad_s,
+            disc_radius_m=vehicle.radius_m + avoidance.safety_margin_m, rng=rng)
+        for array in (trajectories.q, trajectories.outside_area_m2, trajectories.progress_m,
+                      trajectories.errors_rad, translation.data,
+                      translation.indices, translation.indptr):
+            array.flags.writeable = False           # shared by every scenario that reuses them
+        while len(_TABLES) >= _TABLES_KEPT:
+            _TABLES.pop(next(iter(_TABLES)))        # the oldest
+        tables = _TABLES[key] = (translation, trajectories)
+    return tables
 
 
 def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
