@@ -133,3 +133,36 @@ def test_llr_scratch_copies_are_independent():
     again = np.empty(sc.grid.shape)
     _kernels.log_likelihood_ratio(pings[0], again, *first)
     np.testing.assert_array_equal(alone, again)
+
+
+@pytest.fixture(scope="module")
+def checked_llr():
+    """The LLR kernel compiled with bounds checks (numba does not check by default); ~25 s."""
+    return _kernels.numba.njit(boundscheck=True, fastmath=_kernels.FASTMATH,
+                               error_model="numpy")(_kernels._llr)
+
+
+@pytest.mark.parametrize("name, sonar_changes, points", [
+    ("single", {}, (4, 2)),
+    ("single", {"min_range_m": 20.0}, (4, 2)),       # many rings before the first bin
+    ("three", {"min_range_m": 20.0}, (4, 2)),
+    ("three", {}, (2, 1)),
+    ("three-fan", {}, (4, 2)),
+])
+def test_llr_reads_and_writes_only_its_own_arrays(checked_llr, name, sonar_changes, points):
+    """Compiled with bounds checks, the kernel raises nothing, in either layout.
+
+    A read past a scratch row is multiplied by a zero weight, which hides it
+    unless the memory beyond holds a NaN; bounds checks find it every time.
+    """
+    import dataclasses
+    sc = Scenario.build(dataclasses.replace(preset(name), **sonar_changes))
+    mm = MeasurementModel(sc.grid, sc.measurement.estimate,
+                          target_strength_db=sc.measurement.target_strength_db,
+                          bearing_points=points[0], range_points=points[1])
+    out = np.empty(sc.grid.shape)
+    pings = [intensity for _, intensity in _pings(sc)][:3]
+    for fused in (True, False):
+        state = _kernels.prepare_llr(mm, LLR_LIMIT, fused=fused)
+        for intensity in pings:
+            checked_llr(intensity, out, *state)

@@ -491,7 +491,8 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
                 g_fast[:, point[p, u], :n_taps, :n_rings] = rows[:, p, u]
                 const[:, point[p, u], :n_rings] = model_const[:, p, u]
         tap = np.arange(n_taps)
-        gather = np.full((2, _FUSED_TAPS, 1), margin, dtype=np.intp)   # unused taps: weight 0
+        # unused taps read x[0:n_pad] (inside the row, since row_width ≥ n_pad) with weight 0
+        gather = np.zeros((2, _FUSED_TAPS, 1), dtype=np.intp)
         for group in range(2):
             u = min(group, n_u - 1)                              # one range point: both groups
             gather[group, :n_taps, 0] = ((tap // (m + 1)) * row_width + margin
