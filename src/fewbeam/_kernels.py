@@ -10,14 +10,15 @@ differences are bounded in docs/model.md §8, and the tests run both paths and
 compare them.  Set the environment variable ``FEWBEAM_PURE_NUMPY=1`` to force
 the NumPy path.
 
-Every cached kernel and every helper it inlines live in this one file
-(see :func:`_jit`).
+Every cached kernel, every helper it inlines and every type whose fields it
+reads live in this one file (see :func:`_jit`).
 """
 
 from __future__ import annotations
 
 import math
 import os
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,8 +39,10 @@ numba cannot tell LLVM that two arrays do not overlap, so a loop that writes
 one array and reads others is vectorised behind checks of their address
 ranges, and not at all beyond the budget; the fused measurement pass reads 68
 rows.  Raising the budget is process-wide (it is an LLVM option, set when this
-module is imported) and changes no result: where arrays do overlap the checks
-take the scalar loop."""
+module is imported).  It changes no result of fewbeam's kernels: where arrays
+do overlap the checks take the scalar loop, and none of them lets the compiler
+reorder a sum.  Other numba code in the process compiled with ``fastmath``
+reassociation may now vectorise a loop it did not, and sum in another order."""
 
 if numba is not None:  # pragma: no cover - depends on the environment
     import llvmlite.binding
@@ -57,8 +60,8 @@ def _jit(fn, *, fastmath=False, cache=True, error_model="python"):
     """numba.njit, cached on disk where a cache location is writable, else compiled per process.
 
     numba invalidates a cached function only when *its own* source file
-    changes, so every cached kernel and every helper it inlines live in this
-    file.
+    changes, so every cached kernel, every helper it inlines and every type
+    whose fields it reads (:class:`PolicyConstants`) live in this file.
     """
     if numba is None:
         return None
@@ -650,6 +653,46 @@ NEVER, EXPECTED_LOSS, SINGLE_BEAM, ORACLE = range(4)
 """Policy kinds the compiled loop knows."""
 
 
+class PolicyConstants(NamedTuple):
+    """A policy's constants for the compiled loop (built by ``onboard.policy_constants``).
+
+    Defined here, beside the cached functions that read its fields, because
+    numba compiles a field access to a position and invalidates its disk
+    cache only when this file changes.
+
+    Dummy arrays of the right rank stand in for what a policy does not use,
+    so that all policies share one compiled specialisation.  The settings are
+    the *policy's own* (its config, table and vehicle radius); the command
+    that executes an action uses the scenario's steering gain and turn-rate
+    limit, as the Python loop does.
+    """
+
+    kind: int
+    action_turn: np.ndarray
+    steering_gain: float
+    n_levels: int
+    max_turn: float
+    error_step: float
+    n_errors: int
+    q_by_error: np.ndarray
+    deviation: np.ndarray
+    unseen: np.ndarray
+    signs: np.ndarray
+    collision_cost: float
+    reversal_cost: float
+    clear_probability: float
+    u_zone: np.ndarray
+    threshold: float
+    turn_action: int
+    straight_x: np.ndarray
+    straight_y: np.ndarray
+    turns_x: np.ndarray
+    turns_y: np.ndarray
+    safety_margin: float
+    oracle_radius: float
+    oracle_step: float
+
+
 def _matvec(rows, vector, out):
     """out[a] = rows[a] · vector (compiled with fastmath: vector lanes; both loops call it)."""
     for a in range(rows.shape[0]):
@@ -693,7 +736,7 @@ def _onboard_update(motion, measurement, level, belief, predicted, llr, scratch,
 def _onboard_decide(c, belief, p_actions, risk, last_sign, heading):
     """(action index, encounter side) for the belief and heading; see avoidance's policies.
 
-    ``c`` is the policy's ``onboard.PolicyConstants``; ``last_sign`` the side
+    ``c`` is the policy's :class:`PolicyConstants`; ``last_sign`` the side
     of the current encounter (−1, 0, +1); ``p_actions`` and ``risk`` scratch of
     one value per action.
     """

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import threading
 import weakref
 from dataclasses import dataclass, field
 
@@ -221,6 +222,8 @@ _TABLES: dict = {}
 _TABLES_KEPT = 16
 """How many :data:`_TABLES` entries a process keeps (~1–2 MB each)."""
 
+_TABLES_LOCK = threading.Lock()
+
 
 def _motion_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: AvoidanceConfig,
                    seed: int) -> tuple:
@@ -236,7 +239,8 @@ def _motion_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: A
            float(interval_s), vehicle.surge_m_s, vehicle.assumed_surge_std_m_s,
            vehicle.max_turn_rate_rad_s, vehicle.assumed_yaw_rate_std_rad_s, vehicle.radius_m,
            avoidance, int(seed))
-    tables = _TABLES.get(key)
+    with _TABLES_LOCK:
+        tables = _TABLES.get(key)
     if tables is None:
         translation = translation_operator(grid, interval_s, vehicle.surge_m_s,
                                            vehicle.assumed_surge_std_m_s)
@@ -251,9 +255,10 @@ def _motion_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: A
                       trajectories.errors_rad, translation.data,
                       translation.indices, translation.indptr):
             array.flags.writeable = False           # shared by every scenario that reuses them
-        while len(_TABLES) >= _TABLES_KEPT:
-            _TABLES.pop(next(iter(_TABLES)))        # the oldest
-        tables = _TABLES[key] = (translation, trajectories)
+        with _TABLES_LOCK:                          # threads may build scenarios at once
+            while len(_TABLES) >= _TABLES_KEPT:
+                _TABLES.pop(next(iter(_TABLES)))    # the oldest
+            tables = _TABLES.setdefault(key, (translation, trajectories))
     return tables
 
 
@@ -343,8 +348,8 @@ def run_episode(scenario: Scenario, policy: Policy, obstacles: Obstacles,
 
 
 def _run_compiled(scenario, policy, obstacles, sensor_rng, motion_rng) -> EpisodeResult:
-    # the loop's own onboard object per policy object: policies are not shared between
-    # concurrent episodes (the Python policies keep an encounter side too)
+    # the loop's own onboard state (onboard.loop_state) per policy object: policies are not
+    # shared between concurrent episodes (the Python policies keep an encounter side too)
     state = scenario._onboards.get(policy)
     if state is None:
         state = scenario._onboards[policy] = onboard.loop_state(scenario, policy)

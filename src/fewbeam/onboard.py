@@ -23,11 +23,10 @@ True
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from . import _engine
+from ._kernels import PolicyConstants
 from .avoidance import (
     HEADING_ERROR_STEP_RAD,
     ExpectedLossPolicy,
@@ -128,42 +127,6 @@ class OnboardSystem:
 
 COMPILED_POLICIES = (NeverAvoidPolicy, ExpectedLossPolicy, SingleBeamReactionPolicy, OraclePolicy)
 """Policy classes the compiled loop implements (exactly these classes, not subclasses)."""
-
-
-class PolicyConstants(NamedTuple):
-    """A policy's constants for the compiled loop (``_engine._Onboard.policy``).
-
-    Dummy arrays of the right rank stand in for what a policy does not use,
-    so that all policies share one compiled specialisation.  The settings are
-    the *policy's own* (its config, table and vehicle radius); the command
-    that executes an action uses the scenario's steering gain and turn-rate
-    limit, as the Python loop does.
-    """
-
-    kind: int
-    action_turn: np.ndarray
-    steering_gain: float
-    n_levels: int
-    max_turn: float
-    error_step: float
-    n_errors: int
-    q_by_error: np.ndarray
-    deviation: np.ndarray
-    unseen: np.ndarray
-    signs: np.ndarray
-    collision_cost: float
-    reversal_cost: float
-    clear_probability: float
-    u_zone: np.ndarray
-    threshold: float
-    turn_action: int
-    straight_x: np.ndarray
-    straight_y: np.ndarray
-    turns_x: np.ndarray
-    turns_y: np.ndarray
-    safety_margin: float
-    oracle_radius: float
-    oracle_step: float
 
 
 def compiled_onboard(scenario, policy: Policy):
