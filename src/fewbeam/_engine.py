@@ -115,9 +115,6 @@ matvec = _kernels.matvec
 command_level = _kernels.command_level
 onboard_update = _kernels.onboard_update
 onboard_decide = _kernels.onboard_decide
-echo_intensity = _kernels.echo_intensity
-factored_predict = _kernels.factored_predict
-bayes_update = _kernels.bayes_update
 log_likelihood_ratio = _kernels.log_likelihood_ratio
 episode = _kernels.episode
 """One episode in one call (cached on disk): ``episode(state, start, …)``, see
