@@ -121,15 +121,21 @@ def test_fused_layout_refused_where_it_does_not_fit():
 
 
 def test_llr_scratch_copies_are_independent():
-    """Two users of one model's layouts (own scratch) get the same LLR as one alone."""
+    """Two users of one model's layouts share the constants and nothing they write."""
     sc = Scenario.build(preset("three"))
     first = sc.measurement.kernel_arguments()
     second = sc.measurement.kernel_arguments()
+    scratch = _kernels._SCRATCH
+    for a, b in zip(first[scratch], second[scratch], strict=True):
+        assert not np.shares_memory(a, b)
+    for a, b in zip(first[:scratch.start], second[:scratch.start], strict=True):
+        assert a is b                                    # the layouts are built once
+    # fresh scratch is zero: the padding of the intensity rows must read as zero
+    assert not any(np.any(a) for a in second[scratch])
     pings = [intensity for _, intensity in _pings(sc)][:2]
     alone = np.empty(sc.grid.shape)
     _kernels.log_likelihood_ratio(pings[0], alone, *first)
-    out = np.empty(sc.grid.shape)
-    _kernels.log_likelihood_ratio(pings[1], out, *second)      # dirties only its own scratch
+    _kernels.log_likelihood_ratio(pings[1], np.empty(sc.grid.shape), *second)
     again = np.empty(sc.grid.shape)
     _kernels.log_likelihood_ratio(pings[0], again, *first)
     np.testing.assert_array_equal(alone, again)

@@ -135,9 +135,7 @@ def compiled_onboard(scenario, policy: Policy):
     The constant arguments are built once per (scenario, policy object) and
     shared; the state is not.
     """
-    motion, constants = _constants(scenario, policy)
-    measurement = scenario.measurement.kernel_arguments()        # scratch of its own
-    initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
+    motion, measurement, constants, initial = _onboard_inputs(scenario, policy)
     cls = _engine.onboard_class(motion, measurement, constants, initial)
     return cls(motion, measurement, constants, initial, float(LOG_ODDS_LIMIT))
 
@@ -148,13 +146,19 @@ def loop_state(scenario, policy: Policy) -> tuple:
     A tuple rather than the compiled object of :func:`compiled_onboard`, so
     that the loop can be cached on disk; constants shared, state its own.
     """
-    motion, constants = _constants(scenario, policy)
-    measurement = scenario.measurement.kernel_arguments()        # scratch of its own
-    initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
+    motion, measurement, constants, initial = _onboard_inputs(scenario, policy)
     n_actions = constants.action_turn.size
     return (motion, measurement, constants, initial, initial.copy(), initial.copy(),
             np.zeros_like(initial), np.zeros_like(initial), np.zeros(n_actions),
             np.zeros(n_actions), float(LOG_ODDS_LIMIT))
+
+
+def _onboard_inputs(scenario, policy: Policy) -> tuple:
+    """(motion, measurement arguments with their own scratch, policy constants, initial)."""
+    motion, constants = _constants(scenario, policy)
+    measurement = scenario.measurement.kernel_arguments()
+    initial = np.ascontiguousarray(scenario.initial_belief(), dtype=float)
+    return motion, measurement, constants, initial
 
 
 def _constants(scenario, policy: Policy) -> tuple:
