@@ -16,6 +16,10 @@ from fewbeam.world import Pose
 
 pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba kernels not in use")
 
+FLOAT32_BOUND = 5e-4
+"""Largest difference (nats) allowed between the fused layout's float32 pass and float64:
+measured up to 2.6e-4 on pings 3–60 m from an obstacle (docs/model.md §8)."""
+
 
 def _elementwise(fn):
     """A compiled loop applying the float32 helper ``fn`` to every element."""
@@ -105,13 +109,47 @@ def test_llr_layouts_match_numpy(bearing_points, range_points, cell_multiple, fu
         _kernels.log_likelihood_ratio(intensity, out, *state)
         assert np.isfinite(out).all(), name
         _kernels.log_likelihood_ratio(intensity, out_blocked, *blocked)
-        # the two layouts sum in different orders: equal to rounding, even on extreme pings
-        np.testing.assert_allclose(out, out_blocked, rtol=1e-9, atol=1e-9, err_msg=name)
+        if fused:   # float32 products, redone in float64 on loud rings: see FLOAT32_BOUND
+            np.testing.assert_allclose(out, out_blocked, rtol=0.0, atol=FLOAT32_BOUND,
+                                       err_msg=name)
+        else:       # the same layout: identical
+            np.testing.assert_array_equal(out, out_blocked, err_msg=name)
         if name.startswith(("ping", "background")):
             # (on the random-dB pings terms of up to 1e20 cancel, and any two summation
             # orders, NumPy's included, differ by up to 0.1 nats there)
             np.testing.assert_allclose(out, mm.llr_from_intensity_numpy(intensity), rtol=1e-4,
                                        atol=1e-4, err_msg=name)
+
+
+def test_fused_pass_is_redone_in_float64_where_a_tap_is_loud():
+    """Around a loud echo the fused layout equals the float64 one; elsewhere it is float32.
+
+    Without the float64 redo the cells around this 60 dB echo differ from
+    float64 by 2.5e-7 nats (checked; up to 0.2 nats where two loud cells are
+    compared); with it they agree to 1e-9, while the quiet cells show the
+    float32 pass's ~1e-7.
+    """
+    sc = Scenario.build(preset("three"))
+    mm = sc.measurement
+    fused = _kernels.prepare_llr(mm, LLR_LIMIT)
+    blocked = _kernels.prepare_llr(mm, LLR_LIMIT, fused=False)
+    rng = np.random.default_rng(3)
+    intensity = sc.simulator.background * rng.exponential(size=sc.simulator.background.shape)
+    k = 120                                          # a bin in the middle of the range
+    intensity[:, k] *= 1e6
+    out = np.empty(sc.grid.shape)
+    out_blocked = np.empty(sc.grid.shape)
+    _kernels.log_likelihood_ratio(intensity, out, *fused)
+    _kernels.log_likelihood_ratio(intensity, out_blocked, *blocked)
+    # rings whose taps reach bin k, and their explaining-away neighbours
+    first = mm._first_bin[:, 0]
+    hit = np.flatnonzero((first <= k) & (first + 3 >= k))
+    near = np.arange(hit.min() - 1, hit.max() + 2)
+    assert np.abs(out_blocked[:, near]).max() > 1.0            # the echo is evidence there
+    np.testing.assert_allclose(out[:, near], out_blocked[:, near], rtol=1e-12, atol=1e-9)
+    far = np.setdiff1d(np.arange(sc.grid.shape[1]), np.arange(near.min() - 40, near.max() + 40))
+    quiet = np.abs(out[:, far] - out_blocked[:, far])
+    assert 0.0 < quiet.max() < FLOAT32_BOUND                   # the float32 pass is in use
 
 
 def test_fused_layout_refused_where_it_does_not_fit():

@@ -189,10 +189,11 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
 # * layouts built once by :func:`prepare_llr`, padded so that every inner loop runs
 #   along contiguous rings with no remainder;
 # * for the usual quadrature (≤ 8 points per cell, ≤ 6 taps per point) and
-#   cells whose bins advance one per ring, the "fused" layout: one pass per
-#   sector computes each cell's eight ℓ, their maximum and their exponentials
-#   in registers (:func:`_cells_fused`), reading the taps as shifted slices of
-#   a zero-padded intensity row; other layouts take the blocked passes
+#   cells whose bins advance one per ring, the "fused" layout: one float32 pass
+#   per sector computes each cell's eight ℓ, their maximum and their
+#   exponentials in registers (:func:`_cells_fused`); the blocks of 16 rings
+#   where a tap is loud (:data:`LOUD`) are then redone in float64
+#   (:func:`_cells_fused_exact`); other layouts take the float64 blocked passes
 #   (:func:`_cells_blocked`) through scratch arrays;
 # * branch-free float32 ``exp`` and ``log`` (:func:`exp_f32`, :func:`log_f32`)
 #   that the compiler inlines and vectorizes, where the library calls stay scalar;
@@ -203,12 +204,14 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
 #   fused pass reads 68 rows, so the budget is raised (:data:`ALIAS_CHECKS`), and
 #   ``error_model="numpy"`` keeps divisions free of branches.
 #
-# The products accumulate in float64 as in the reference: float32 weights or
-# sums lose ~1e-3 where a strong echo meets weights close to one (and are no
-# faster here).  Every exponential is of an argument clamped to ±80, where the
-# reference would underflow to zero or overflow; that changes only values whose
-# magnitude is beyond ~75 and which the ±``LLR_LIMIT`` clamp (50) maps to the
-# same output.
+# Precision.  In the fused layout's float32 pass each ℓ is taken less the
+# cell's largest constant (added back in float64), so that its float32 sums stay
+# of the size of Σ g·x; below :data:`LOUD` that keeps it within 2.6e-4 nats of
+# float64 (median 1e-7), and above it the rings are redone in float64.  The
+# blocked layouts accumulate in float64 throughout.  Every exponential is of an
+# argument clamped to ±80, where the reference would underflow to zero or
+# overflow; that changes only values whose magnitude is beyond ~75 and which
+# the ±``LLR_LIMIT`` clamp (50) maps to the same output.
 
 _ROWS = 4
 """Rows (sector × bearing point) per block of the blocked product; the block is written out."""
@@ -218,6 +221,10 @@ _TAPS = 3
 
 _LANES = 8
 """Ring padding: one float32 AVX vector."""
+
+_EXACT_BLOCK = 16
+"""Rings per block of the fused layout's float64 redo (the ring padding of that layout):
+the compiler's vector loop is not entered below about 16 iterations."""
 
 _FUSED_POINTS = 8
 """Quadrature points per cell in the fused layout, in two groups of four with one tap set
@@ -229,6 +236,16 @@ _FUSED_TAPS = 6
 _PAD_LOG = -1e30
 """ℓ of an unused point of the fused layout: its e^{ℓ − peak} is e^{−80} ≈ 2e-35 (the
 exponential's clamp), which a total of at least 1 does not resolve in float64."""
+LOUD = 1000.0
+"""x = z/B (30 dB above the mean background) from which a block of rings is redone in float64.
+
+The float32 pass rounds sums of products up to g·x: below LOUD it differs from
+float64 by at most 2.6e-4 nats (median 1e-7) on 300 pings 3–60 m from an
+obstacle; from x ~ 1e5 up it would lose up to 0.2 nats where two loud cells are
+told apart by their difference.  On straight runs through the default maps
+0.8 blocks of 16 rings per ping have a tap this loud (docs/model.md §8)."""
+_X_MAX = 1e30
+"""Taps are clipped to this in the float32 pass (which is redone in float64 far below it)."""
 _BIG_SHIFT = 40.0
 """Above this window maximum M the denominator is taken as M + ln π + ln(e^−M/π + others)
 rather than ln(1 + π e^M·others), so that no factor overflows float32."""
@@ -236,11 +253,14 @@ rather than ln(1 + π e^M·others), so that no factor overflows float32."""
 
 @_inline
 def _cells_fused(g, const, taps, peak, total):
-    """Per cell its largest ℓ (``peak``) and Σ_q e^{ℓ_q − peak} (``total``), in one pass.
+    """Per cell its largest ℓ (``peak``) and Σ_q e^{ℓ_q − peak} (``total``), in one float32 pass.
 
     ``g`` (n_sectors, 8, 6, n_pad) and ``const`` (n_sectors, 8, n_pad) are the
-    fused layout of :func:`prepare_llr`; ``taps`` (2, 6, n_pad) the normalised
-    intensities, group 0 for points 0–3 and group 1 for points 4–7.
+    float32 fused layout of :func:`prepare_llr`, ``const`` less the cell's
+    largest constant; ``taps`` (2, 6, n_pad) the normalised intensities, group 0
+    for points 0–3 and group 1 for points 4–7; ``peak`` and ``total`` float32.
+    Accurate where every tap is below :data:`LOUD`; the rings where one is not
+    are redone by :func:`_cells_fused_exact`.
     """
     n_sectors = g.shape[0]
     n_pad = g.shape[3]
@@ -273,14 +293,76 @@ def _cells_fused(g, const, taps, peak, total):
                 l7 += gs[7, t, n] * xb
             pk = max(max(max(l0, l1), max(l2, l3)), max(max(l4, l5), max(l6, l7)))
             top[n] = pk
-            tot[n] = ((np.float64(exp_f32(np.float32(l0 - pk)))
-                       + np.float64(exp_f32(np.float32(l1 - pk))))
-                      + (np.float64(exp_f32(np.float32(l2 - pk)))
-                         + np.float64(exp_f32(np.float32(l3 - pk))))
-                      + ((np.float64(exp_f32(np.float32(l4 - pk)))
-                          + np.float64(exp_f32(np.float32(l5 - pk))))
-                         + (np.float64(exp_f32(np.float32(l6 - pk)))
-                            + np.float64(exp_f32(np.float32(l7 - pk))))))
+            tot[n] = (((exp_f32(l0 - pk) + exp_f32(l1 - pk))
+                       + (exp_f32(l2 - pk) + exp_f32(l3 - pk)))
+                      + ((exp_f32(l4 - pk) + exp_f32(l5 - pk))
+                         + (exp_f32(l6 - pk) + exp_f32(l7 - pk))))
+
+
+@_inline
+def _cells_fused_exact(g, const, x, gather, taps, blocks, n_blocks, cells, peak, total):
+    """:func:`_cells_fused` in float64 for the blocks of rings ``blocks[:n_blocks]``.
+
+    Block j is rings 16j … 16j + 15; their ``peak`` and ``total`` (float64) are
+    overwritten.  ``g`` (n_blocks · n_sectors, 8, 6, 16) and ``const``
+    (n_blocks · n_sectors, 8, 16) are the float64 fused layout by block of rings
+    (row j · n_sectors + s), so that a block's weights are contiguous; tap t of
+    group u at ring n is ``x[gather[u, t, 0] + n]``, copied into ``taps`` (2, 6,
+    16) for the block; ``cells`` (2, n_sectors, 16) is scratch.
+    """
+    n_sectors = peak.shape[0]
+    m = taps.shape[2]                   # read from a shape, so that the loops are vectorised
+    a = taps[0]
+    b = taps[1]
+    for i in range(n_blocks):
+        j = blocks[i]
+        lo = j * m
+        for u in range(2):
+            for t in range(_FUSED_TAPS):
+                src = x[gather[u, t, 0] + lo:gather[u, t, 0] + lo + m]
+                dst = taps[u, t]
+                for n in range(m):
+                    dst[n] = src[n]
+        for s in range(n_sectors):
+            gs = g[j * n_sectors + s]
+            cs = const[j * n_sectors + s]
+            top = cells[0, s]
+            tot = cells[1, s]
+            for n in range(m):
+                l0 = cs[0, n]
+                l1 = cs[1, n]
+                l2 = cs[2, n]
+                l3 = cs[3, n]
+                l4 = cs[4, n]
+                l5 = cs[5, n]
+                l6 = cs[6, n]
+                l7 = cs[7, n]
+                for t in range(_FUSED_TAPS):
+                    xa = a[t, n]
+                    xb = b[t, n]
+                    l0 += gs[0, t, n] * xa
+                    l1 += gs[1, t, n] * xa
+                    l2 += gs[2, t, n] * xa
+                    l3 += gs[3, t, n] * xa
+                    l4 += gs[4, t, n] * xb
+                    l5 += gs[5, t, n] * xb
+                    l6 += gs[6, t, n] * xb
+                    l7 += gs[7, t, n] * xb
+                pk = max(max(max(l0, l1), max(l2, l3)), max(max(l4, l5), max(l6, l7)))
+                top[n] = pk
+                tot[n] = ((np.float64(exp_f32(np.float32(l0 - pk)))
+                           + np.float64(exp_f32(np.float32(l1 - pk))))
+                          + (np.float64(exp_f32(np.float32(l2 - pk)))
+                             + np.float64(exp_f32(np.float32(l3 - pk))))
+                          + ((np.float64(exp_f32(np.float32(l4 - pk)))
+                              + np.float64(exp_f32(np.float32(l5 - pk))))
+                             + (np.float64(exp_f32(np.float32(l6 - pk)))
+                                + np.float64(exp_f32(np.float32(l7 - pk))))))
+            dst_top = peak[s, lo:lo + m]
+            dst_tot = total[s, lo:lo + m]
+            for n in range(m):
+                dst_top[n] = top[n]
+                dst_tot[n] = tot[n]
 
 
 @_inline
@@ -411,8 +493,9 @@ def _explain_away(peak, total, scaled, rings, ring_params, out, log_q, log_pi, l
             out[s, n] = min(max(value, -limit), limit) * informative[n]
 
 
-def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps, ell, rel,
-         cells, rings, n_p, log_q, log_pi, limit, row_width, margin, fused):
+def _llr(intensity, out, g, const, g32, const32, const_ref, gather, inv_background, ring_params,
+         x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, n_p, log_q, log_pi,
+         limit, row_width, margin, fused):
     """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
 
     ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
@@ -427,23 +510,51 @@ def _llr(intensity, out, g, const, gather, inv_background, ring_params, x, taps,
         src = intensity[b]
         for k in range(n_bins):
             dst[k] = src[k] * inv[k]
-    n_group, n_taps, n_pad = taps.shape
-    if gather.shape[2] == 1:            # tap t of group u at ring n is x[start + n]
+    if fused:                           # tap t of group u at ring n is x[start + n]
+        n_group, n_taps, n_pad = taps32.shape
         for u in range(n_group):
             for t in range(n_taps):
                 start = gather[u, t, 0]
-                dst = taps[u, t]
+                dst = taps32[u, t]
                 src = x[start:start + n_pad]
-                for n in range(n_pad):
-                    dst[n] = src[n]
+                for n in range(n_pad):          # (finite in float32 even at ±200 dB)
+                    dst[n] = np.float32(min(src[n], _X_MAX))
+        _cells_fused(g32, const32, taps32, cells32[0], cells32[1])
+        n_sectors = const_ref.shape[0]
+        for s in range(n_sectors):
+            top = cells[0, s]
+            tot = cells[1, s]
+            top32 = cells32[0, s]
+            tot32 = cells32[1, s]
+            ref = const_ref[s]
+            for n in range(n_pad):
+                top[n] = np.float64(top32[n]) + ref[n]
+                tot[n] = np.float64(tot32[n])
+        # the blocks of eight rings with a loud tap, listed without a branch
+        a0, a1, a2, a3, a4, a5 = taps32[0, 0], taps32[0, 1], taps32[0, 2], taps32[0, 3], \
+            taps32[0, 4], taps32[0, 5]
+        b0, b1, b2, b3, b4, b5 = taps32[1, 0], taps32[1, 1], taps32[1, 2], taps32[1, 3], \
+            taps32[1, 4], taps32[1, 5]
+        for n in range(n_pad):
+            loudest[n] = max(max(max(max(a0[n], a1[n]), max(a2[n], a3[n])),
+                                 max(max(a4[n], a5[n]), max(b0[n], b1[n]))),
+                             max(max(b2[n], b3[n]), max(b4[n], b5[n])))
+        n_loud = 0
+        m = taps.shape[2]
+        for j in range(n_pad // m):
+            block = loudest[j * m:(j + 1) * m]
+            top32 = block[0]
+            for n in range(1, m):
+                top32 = max(top32, block[n])
+            loud[n_loud] = j
+            n_loud += top32 >= LOUD
+        _cells_fused_exact(g, const, x, gather, taps, loud, n_loud, ell, cells[0], cells[1])
     else:
+        n_group, n_taps, n_pad = taps.shape
         for u in range(n_group):
             for t in range(n_taps):
                 for n in range(n_pad):
                     taps[u, t, n] = x[gather[u, t, n]]
-    if fused:
-        _cells_fused(g, const, taps, cells[0], cells[1])
-    else:
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
     _explain_away(cells[0], cells[1], cells[2], rings, ring_params, out, log_q, log_pi, limit)
 
@@ -457,16 +568,16 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
 
     Rings are padded to a multiple of eight with zero weights; the window sums
     see the padded rings as absent.  The fused layout (see the section comment)
-    is used where the model's quadrature and taps fit it; otherwise rows
-    (sector × bearing point) are padded to a multiple of four and taps to a
-    multiple of three, with zero weights and gathers of bin 0, so the blocked
-    loops need no remainders.
+    is used where the model's quadrature and taps fit it, in float32 with a
+    float64 copy by ring for the loud rings; otherwise rows (sector × bearing
+    point) are padded to a multiple of four and taps to a multiple of three,
+    with zero weights and gathers of bin 0, so the blocked loops need no
+    remainders.
     """
     n_sectors, n_p, n_u = model._shape
     g = model._g
     n_taps, n_rings = g.shape[1], g.shape[2]
     n_beams, n_bins = model._inv_background.shape
-    n_pad = -(-n_rings // _LANES) * _LANES
     first = model._first_bin                                     # (n_rings, n_u)
     fits = (((n_u == 2 and n_p <= _FUSED_POINTS // 2) or (n_u == 1 and n_p <= _FUSED_POINTS))
             and n_taps <= _FUSED_TAPS and n_rings > 1 and bool(np.all(np.diff(first, axis=0) == 1)))
@@ -475,6 +586,8 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
                          f"{_FUSED_TAPS} taps per point, on cells one bin long; this model has "
                          f"{n_p} x {n_u} points and {n_taps} taps")
     fused = fits if fused is None else bool(fused)
+    lanes = _EXACT_BLOCK if fused else _LANES
+    n_pad = -(-n_rings // lanes) * lanes
     ring_params = np.zeros((3, n_pad))
     ring_params[0, :n_rings] = model._n_window_others
     ring_params[1, :n_rings] = model._informative_mask
@@ -494,15 +607,34 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
                 g_fast[:, point[p, u], :n_taps, :n_rings] = rows[:, p, u]
                 const[:, point[p, u], :n_rings] = model_const[:, p, u]
         tap = np.arange(n_taps)
-        # unused taps read x[0:n_pad] (inside the row, since row_width ≥ n_pad) with weight 0
-        gather = np.zeros((2, _FUSED_TAPS, 1), dtype=np.intp)
+        # unused taps read a row of zeros after the beams' rows
+        gather = np.full((2, _FUSED_TAPS, 1), n_beams * row_width, dtype=np.intp)
         for group in range(2):
             u = min(group, n_u - 1)                              # one range point: both groups
             gather[group, :n_taps, 0] = ((tap // (m + 1)) * row_width + margin
                                          + first[0, u] + tap % (m + 1))
-        x = np.zeros(n_beams * row_width)
-        taps = np.zeros((2, _FUSED_TAPS, n_pad))
-        ell = np.zeros((1, 1, 1))
+        # float32 pass: ℓ less the cell's largest constant, which keeps the float32 sums small
+        used = const > 0.5 * _PAD_LOG
+        const_ref = np.where(used, const, -np.inf).max(axis=1)
+        const_ref[~np.isfinite(const_ref)] = 0.0
+        const32 = np.where(used, const - const_ref[:, None, :], _PAD_LOG).astype(np.float32)
+        g32 = g_fast.astype(np.float32)
+        # float64 redo of the loud rings: by block of eight rings, each block contiguous
+        n_blocks = n_pad // _EXACT_BLOCK
+        g_fast = np.ascontiguousarray(
+            g_fast.reshape(n_sectors, _FUSED_POINTS, _FUSED_TAPS, n_blocks, _EXACT_BLOCK)
+            .transpose(3, 0, 1, 2, 4)).reshape(n_blocks * n_sectors, _FUSED_POINTS, _FUSED_TAPS,
+                                               _EXACT_BLOCK)
+        const = np.ascontiguousarray(
+            const.reshape(n_sectors, _FUSED_POINTS, n_blocks, _EXACT_BLOCK)
+            .transpose(2, 0, 1, 3)).reshape(n_blocks * n_sectors, _FUSED_POINTS, _EXACT_BLOCK)
+        x = np.zeros(n_beams * row_width + n_pad)
+        taps = np.zeros((2, _FUSED_TAPS, _EXACT_BLOCK))
+        taps32 = np.zeros((2, _FUSED_TAPS, n_pad), dtype=np.float32)
+        cells32 = np.zeros((2, n_sectors, n_pad), dtype=np.float32)
+        loudest = np.zeros(n_pad, dtype=np.float32)
+        loud = np.zeros(n_blocks, dtype=np.intp)
+        ell = np.zeros((2, n_sectors, _EXACT_BLOCK))
         rel = np.zeros((1, 1, 1), dtype=np.float32)
     else:
         n_rows = n_sectors * n_p
@@ -522,12 +654,21 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
         taps = np.zeros((n_u, taps_pad, n_pad))
         ell = np.zeros((n_u, rows_pad, n_pad))
         rel = np.zeros((n_sectors, n_p * n_u, n_pad), dtype=np.float32)
-    scratch = (x, taps, ell, rel, np.zeros((3, n_sectors, n_pad)), np.zeros((7, n_pad + 2)))
-    return (g_fast, const, gather, model._inv_background_flat, ring_params, *scratch, n_p,
-            model._log_q, model._log_pi, float(limit), row_width, margin, fused)
+        g32 = np.zeros((1, 1, 1, 1), dtype=np.float32)
+        const32 = np.zeros((1, 1, 1), dtype=np.float32)
+        const_ref = np.zeros((1, 1))
+        taps32 = np.zeros((1, 1, 1), dtype=np.float32)
+        cells32 = np.zeros((1, 1, 1), dtype=np.float32)
+        loudest = np.zeros(1, dtype=np.float32)
+        loud = np.zeros(1, dtype=np.intp)
+    scratch = (x, taps, taps32, cells32, loudest, loud, ell, rel, np.zeros((3, n_sectors, n_pad)),
+               np.zeros((7, n_pad + 2)))
+    return (g_fast, const, g32, const32, const_ref, gather, model._inv_background_flat,
+            ring_params, *scratch, n_p, model._log_q, model._log_pi, float(limit), row_width,
+            margin, fused)
 
 
-_SCRATCH = slice(5, 11)
+_SCRATCH = slice(8, 18)
 """Where the scratch arrays sit in :func:`prepare_llr`'s tuple."""
 
 
