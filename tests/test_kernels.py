@@ -57,9 +57,10 @@ def test_update_and_predict_kernels_match_numpy(scenario):
     rng = np.random.default_rng(2)
     belief = rng.uniform(0.0, 1.0, scenario.grid.shape)
     llr = rng.normal(0.0, 30.0, scenario.grid.shape)
-    # the kernel's exponential is float32: < 2e-7 relative on the odds (docs/model.md §8)
+    # the kernel's exponential is float32: its argument rounds to 2^-24 relative (up to
+    # 2.7e-6 at the ±46 clamp) and the exponential adds 4e-7 (docs/model.md §8)
     np.testing.assert_allclose(bayes_update(belief, llr), bayes_update_numpy(belief, llr),
-                               rtol=1e-6, atol=1e-15)
+                               rtol=4e-6, atol=1e-15)
     for level in range(0, 9, 2):
         op = scenario.operator(level)
         np.testing.assert_allclose(op.predict(belief), op.predict_numpy(belief), rtol=1e-12,

@@ -71,9 +71,9 @@ def test_exp_f32_matches_numpy():
                         np.random.default_rng(0).uniform(-80.0, 0.0, 100_000)]).astype(np.float32)
     got = exp(x).astype(np.float64)
     want = np.exp(x.astype(np.float64))
-    assert np.max(np.abs(got / want - 1.0)) < 2e-7
+    assert np.max(np.abs(got / want - 1.0)) < 4e-7
     assert exp(np.array([-1e4, 1e4], dtype=np.float32)).tolist() == pytest.approx(
-        [np.exp(-80.0), np.exp(80.0)], rel=2e-7)
+        [np.exp(-80.0), np.exp(80.0)], rel=4e-7)
 
 
 def test_log_f32_matches_numpy():

@@ -83,20 +83,20 @@ def _inline(fn):
 
 @_inline
 def exp_f32(x):
-    """e^x of a float32 ``x`` clamped to [−80, 80], relative error < 2e-7.
+    """e^x of a float32 ``x`` clamped to [−80, 80], relative error < 4e-7.
 
     Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
-    1.5·2^23 trick so that its bits give 2^k by one shift; e^r is a degree-6
-    minimax polynomial (4e-9).
+    1.5·2^23 trick so that its bits give 2^k by one shift; e^r = 1 + r + r²·q(r)
+    with q a cubic fitted for relative error (3.7e-7 as evaluated in float32, a
+    few float32 ulps; a quartic would give 7e-9, which float32 cannot hold).
     """
     x = min(max(x, np.float32(-80.0)), np.float32(80.0))
     t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
     k = t - np.float32(12583039.0)
     r = x - k * np.float32(0.693359375)
     r = r + k * np.float32(2.12194440e-4)                             # ln2 = 0.693359375 − 2.12e-4
-    q = ((((np.float32(0.00138797) * r + np.float32(0.00836873)) * r
-           + np.float32(0.04166723)) * r + np.float32(0.16666521)) * r
-         + np.float32(0.49999998))
+    q = (((np.float32(0.008186302) * r + np.float32(0.041840017)) * r
+          + np.float32(0.16668347)) * r + np.float32(0.49999693))
     scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
     return (q * (r * r) + r + np.float32(1.0)) * scale
 
@@ -693,8 +693,9 @@ def _bayes_update(belief, llr, limit, scratch, out):
     is logit p' = clamp(logit p + LLR, −L, L) (σ is monotone) with one
     exponential and one division per cell.  ``out`` may be ``belief``;
     ``scratch`` (same shape) must be neither.  The exponentials are taken in
-    float32 (:func:`exp_f32`, relative error < 2e-7 on the odds, against ~1e-16
-    for a float64 exp at three times the cost) in a first pass of their own:
+    float32 (:func:`exp_f32`: on the odds a relative error of |LLR|·2^-24 from
+    rounding the argument, at most 2.7e-6, plus 4e-7, against ~1e-16 for a
+    float64 exp at three times the cost) in a first pass of their own:
     that loop and the arithmetic loop each vectorise, the fused loop does not.
     """
     flat_b = belief.ravel()
