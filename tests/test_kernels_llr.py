@@ -22,13 +22,14 @@ measured up to 2.6e-4 on pings 3–60 m from an obstacle (docs/model.md §8)."""
 
 
 def _elementwise(fn):
-    """A compiled loop applying the float32 helper ``fn`` to every element."""
+    """A compiled loop applying the float32 helper ``fn`` to every element, compiled as the
+    kernels are (their fastmath flags fuse multiply-adds where the processor has them)."""
     def apply(values):
         out = np.empty_like(values)
         for i in range(values.size):
             out[i] = fn(values[i])
         return out
-    return _kernels.numba.njit(apply)
+    return _kernels.numba.njit(fastmath=_kernels.FASTMATH)(apply)
 
 
 @pytest.fixture(scope="module", params=["single", "three", "three-fan"])
@@ -74,6 +75,15 @@ def test_exp_f32_matches_numpy():
     assert np.max(np.abs(got / want - 1.0)) < 4e-7
     assert exp(np.array([-1e4, 1e4], dtype=np.float32)).tolist() == pytest.approx(
         [np.exp(-80.0), np.exp(80.0)], rel=4e-7)
+
+
+def test_exp_nonpositive_f32_matches_numpy():
+    exp = _elementwise(_kernels.exp_nonpositive_f32)
+    x = np.concatenate([np.linspace(-80.0, 0.0, 200_001),
+                        np.random.default_rng(0).uniform(-17.0, 0.0, 100_000)]).astype(np.float32)
+    got = exp(x).astype(np.float64)
+    assert np.max(np.abs(got / np.exp(x.astype(np.float64)) - 1.0)) < 6e-7
+    assert exp(np.array([-1e4], dtype=np.float32))[0] == pytest.approx(np.exp(-80.0), rel=6e-7)
 
 
 def test_log_f32_matches_numpy():

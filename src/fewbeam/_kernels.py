@@ -102,6 +102,25 @@ def exp_f32(x):
 
 
 @_inline
+def exp_nonpositive_f32(x):
+    """e^x of a float32 ``x`` ≤ 0 (clamped below at −80), relative error < 6e-7.
+
+    :func:`exp_f32` with a one-step reduction r = x − k·ln2 (one fused
+    multiply-add where the processor has it, otherwise up to 1e-6 more for
+    x ≥ −17) and no upper clamp, for the measurement pass's eight exponentials
+    per cell (arguments ℓ − max ℓ) and the explaining away's (all ≤ 0).
+    """
+    x = max(x, np.float32(-80.0))
+    t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
+    k = t - np.float32(12583039.0)
+    r = x - k * np.float32(0.6931471805599453)
+    q = (((np.float32(0.008186302) * r + np.float32(0.041840017)) * r
+          + np.float32(0.16668347)) * r + np.float32(0.49999693))
+    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
+    return (q * (r * r) + r + np.float32(1.0)) * scale
+
+
+@_inline
 def log_f32(y):
     """ln y of a positive normal float32 ``y``, absolute error < 1e-7 · max(1, |ln y|).
 
@@ -115,11 +134,12 @@ def log_f32(y):
     exponent = exponent - small
     x = mantissa * (np.float32(1.0) + small) - np.float32(1.0)
     z = x * x
-    p = ((((((((np.float32(7.0376836292e-2) * x - np.float32(1.1514610310e-1)) * x
-               + np.float32(1.1676998740e-1)) * x - np.float32(1.2420140846e-1)) * x
-             + np.float32(1.4249322787e-1)) * x - np.float32(1.6668057665e-1)) * x
-           + np.float32(2.0000714765e-1)) * x - np.float32(2.4999993993e-1)) * x
-         + np.float32(3.3333331174e-1))
+    z4 = z * z                          # Estrin's scheme: a dependency chain of 4, not 9
+    p = (((np.float32(3.3333331174e-1) - np.float32(2.4999993993e-1) * x)
+          + (np.float32(2.0000714765e-1) - np.float32(1.6668057665e-1) * x) * z)
+         + z4 * (((np.float32(1.4249322787e-1) - np.float32(1.2420140846e-1) * x)
+                  + (np.float32(1.1676998740e-1) - np.float32(1.1514610310e-1) * x) * z)
+                 + np.float32(7.0376836292e-2) * z4))
     y = p * x * z - exponent * np.float32(2.12194440e-4) - np.float32(0.5) * z
     return x + y + exponent * np.float32(0.693359375)
 
@@ -293,10 +313,10 @@ def _cells_fused(g, const, taps, peak, total):
                 l7 += gs[7, t, n] * xb
             pk = max(max(max(l0, l1), max(l2, l3)), max(max(l4, l5), max(l6, l7)))
             top[n] = pk
-            tot[n] = (((exp_f32(l0 - pk) + exp_f32(l1 - pk))
-                       + (exp_f32(l2 - pk) + exp_f32(l3 - pk)))
-                      + ((exp_f32(l4 - pk) + exp_f32(l5 - pk))
-                         + (exp_f32(l6 - pk) + exp_f32(l7 - pk))))
+            tot[n] = (((exp_nonpositive_f32(l0 - pk) + exp_nonpositive_f32(l1 - pk))
+                       + (exp_nonpositive_f32(l2 - pk) + exp_nonpositive_f32(l3 - pk)))
+                      + ((exp_nonpositive_f32(l4 - pk) + exp_nonpositive_f32(l5 - pk))
+                         + (exp_nonpositive_f32(l6 - pk) + exp_nonpositive_f32(l7 - pk))))
 
 
 @_inline
@@ -455,11 +475,11 @@ def _explain_away(peak, total, scaled, rings, ring_params, out, log_q, log_pi, l
         for n in range(n_pad):
             ring_max[n + 1] = max(ring_max[n + 1], peak[s, n])
     for n in range(n_pad):
-        floor[n] = exp_f32(np.float32(-ring_max[n + 1]))
+        floor[n] = exp_nonpositive_f32(np.float32(-ring_max[n + 1]))
     for s in range(n_sectors):
         for n in range(n_pad):
-            e = max(total[s, n] * exp_f32(np.float32(peak[s, n] - log_q - ring_max[n + 1])),
-                    floor[n])
+            rel = np.float32(peak[s, n] - log_q - ring_max[n + 1])      # ≤ 0: R ≥ peak
+            e = max(total[s, n] * exp_nonpositive_f32(rel), floor[n])
             scaled[s, n] = e
             ring_sum[n + 1] += e * valid[n]
 
@@ -475,16 +495,17 @@ def _explain_away(peak, total, scaled, rings, ring_params, out, log_q, log_pi, l
     pi = math.exp(log_pi)
     for n in range(n_rings):
         shift = max(max(ring_max[n], ring_max[n + 1]), ring_max[n + 2])
-        e_minus = exp_f32(np.float32(-shift))
+        e_minus = exp_nonpositive_f32(np.float32(-shift))
         big = shift > _BIG_SHIFT
         a[n] = log_q + (shift + log_pi if big else 0.0)
         b_ring = e_minus / pi if big else 1.0
         b[n] = b_ring
         c = 1.0 if big else pi / e_minus
-        here = exp_f32(np.float32(ring_max[n + 1] - shift))
+        here = exp_nonpositive_f32(np.float32(ring_max[n + 1] - shift))
         c_here[n] = c * here
-        window = (ring_sum[n] * exp_f32(np.float32(ring_max[n] - shift)) + ring_sum[n + 1] * here
-                  + ring_sum[n + 2] * exp_f32(np.float32(ring_max[n + 2] - shift)))
+        window = (ring_sum[n] * exp_nonpositive_f32(np.float32(ring_max[n] - shift))
+                  + ring_sum[n + 1] * here
+                  + ring_sum[n + 2] * exp_nonpositive_f32(np.float32(ring_max[n + 2] - shift)))
         b_window[n] = b_ring + c * (window - n_window_others[n] * e_minus)
     for s in range(n_sectors):
         for n in range(n_rings):
