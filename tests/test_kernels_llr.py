@@ -18,7 +18,7 @@ pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba kernels no
 
 FLOAT32_BOUND = 5e-4
 """Largest difference (nats) allowed between the fused layout's float32 pass and float64:
-measured up to 2.6e-4 on pings 3–60 m from an obstacle (docs/model.md §8)."""
+measured up to 2.8e-4 on pings 3–60 m from an obstacle (docs/model.md §8)."""
 
 
 def _elementwise(fn):

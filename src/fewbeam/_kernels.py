@@ -226,8 +226,8 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
 #
 # Precision.  In the fused layout's float32 pass each ℓ is taken less the
 # cell's largest constant (added back in float64), so that its float32 sums stay
-# of the size of Σ g·x; below :data:`LOUD` that keeps it within 2.6e-4 nats of
-# float64 (median 1e-7), and above it the rings are redone in float64.  The
+# of the size of Σ g·x; below :data:`LOUD` that keeps it within 2.8e-4 nats of
+# float64 (median 6e-8), and above it the rings are redone in float64.  The
 # blocked layouts accumulate in float64 throughout.  Every exponential is of an
 # argument clamped to ±80, where the reference would underflow to zero or
 # overflow; that changes only values whose magnitude is beyond ~75 and which
@@ -260,8 +260,8 @@ LOUD = 1000.0
 """x = z/B (30 dB above the mean background) from which a block of rings is redone in float64.
 
 The float32 pass rounds sums of products up to g·x: below LOUD it differs from
-float64 by at most 2.6e-4 nats (median 1e-7) on 300 pings 3–60 m from an
-obstacle; from x ~ 1e5 up it would lose up to 0.2 nats where two loud cells are
+float64 by at most 2.8e-4 nats per cell (median 6e-8) on 300 pings 3–60 m from
+an obstacle, for each preset; from x ~ 1e5 up it would lose up to 0.2 nats where two loud cells are
 told apart by their difference.  On straight runs through the default maps
 0.8 blocks of 16 rings per ping have a tap this loud (docs/model.md §8)."""
 _X_MAX = 1e30
