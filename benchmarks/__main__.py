@@ -82,7 +82,12 @@ def _compiled_stage_loops():
         for _ in range(n):
             onboard.decide(heading)
 
-    return ping, predict, measurement, bayes, decide
+    @numba.njit
+    def step(n, onboard, intensity, heading):
+        for _ in range(n):
+            onboard.step(intensity, heading)
+
+    return ping, predict, measurement, bayes, decide, step
 
 
 def _loop_us(fn, *args, number: int = 2000, repeats: int = 7) -> float:
@@ -143,7 +148,7 @@ def stages(name: str, maps: int, python_maps: int) -> None:
 
     per_ping, pings, setup_us = _episode_rate(sc, policy, maps, compiled=_engine.AVAILABLE)
     if _engine.AVAILABLE:
-        ping_loop, predict, measurement, bayes, decide = _compiled_stage_loops()
+        ping_loop, predict, measurement, bayes, decide, step_loop = _compiled_stage_loops()
         lateral, sag = obstacles.visible_width_points(ARC_POINTS)
         system = onboard._system
         flat = np.ascontiguousarray(intensity)
@@ -160,9 +165,10 @@ def stages(name: str, maps: int, python_maps: int) -> None:
             "decide": _loop_us(decide, system, 0.0),
         }
         onboard.reset()
-        inner = times["predict"] + times["measurement"] + times["bayes"] + times["decide"]
-        print(f"        inside the compiled loop: onboard step {inner:.1f} µs (predict "
-              f"{times['predict']:.1f}, measurement {times['measurement']:.1f}, Bayes "
+        whole = _loop_us(step_loop, system, flat, 0.0)
+        onboard.reset()
+        print(f"        inside the compiled loop: onboard step {whole:.1f} µs (stages timed apart: "
+              f"predict {times['predict']:.1f}, measurement {times['measurement']:.1f}, Bayes "
               f"{times['bayes']:.1f}, decide {times['decide']:.1f}); ping {times['ping']:.1f} µs")
         shares = {k: v / per_ping for k, v in times.items()}
         other = 1.0 - sum(shares.values())
