@@ -81,9 +81,12 @@ def test_exp_nonpositive_f32_matches_numpy():
     exp = _elementwise(_kernels.exp_nonpositive_f32)
     x = np.concatenate([np.linspace(-80.0, 0.0, 200_001),
                         np.random.default_rng(0).uniform(-17.0, 0.0, 100_000)]).astype(np.float32)
-    got = exp(x).astype(np.float64)
-    assert np.max(np.abs(got / np.exp(x.astype(np.float64)) - 1.0)) < 6e-7
-    assert exp(np.array([-1e4], dtype=np.float32))[0] == pytest.approx(np.exp(-80.0), rel=6e-7)
+    error = np.abs(exp(x).astype(np.float64) / np.exp(x.astype(np.float64)) - 1.0)
+    # < 6e-7 with a fused multiply-add; without one (targets without FMA) < 1e-6 from −17
+    # and < 5e-6 below, so the bounds here hold either way
+    assert np.max(error[x >= -17.0]) < 1e-6
+    assert np.max(error) < 5e-6
+    assert exp(np.array([-1e4], dtype=np.float32))[0] == pytest.approx(np.exp(-80.0), rel=5e-6)
 
 
 def test_log_f32_matches_numpy():
@@ -131,13 +134,14 @@ def test_llr_layouts_match_numpy(bearing_points, range_points, cell_multiple, fu
                                        atol=1e-4, err_msg=name)
 
 
-def test_fused_pass_is_redone_in_float64_where_a_tap_is_loud():
-    """Around a loud echo the fused layout equals the float64 one; elsewhere it is float32.
+@pytest.mark.parametrize("k", [120, 126])     # 126: ring 127 sees it through group 1 only
+def test_fused_pass_is_redone_in_float64_where_a_tap_is_loud(k):
+    """The cells whose taps read a loud bin are float64; elsewhere the pass is float32.
 
     Without the float64 redo the cells around this 60 dB echo differ from
     float64 by 2.5e-7 nats (checked; up to 0.2 nats where two loud cells are
-    compared); with it they agree to 1e-9, while the quiet cells show the
-    float32 pass's ~1e-7.
+    compared); with it their quadrature sums equal the float64 layout's, while
+    the quiet cells show the float32 pass's ~1e-7.
     """
     sc = Scenario.build(preset("three"))
     mm = sc.measurement
@@ -145,21 +149,22 @@ def test_fused_pass_is_redone_in_float64_where_a_tap_is_loud():
     blocked = _kernels.prepare_llr(mm, LLR_LIMIT, fused=False)
     rng = np.random.default_rng(3)
     intensity = sc.simulator.background * rng.exponential(size=sc.simulator.background.shape)
-    k = 120                                          # a bin in the middle of the range
     intensity[:, k] *= 1e6
     out = np.empty(sc.grid.shape)
     out_blocked = np.empty(sc.grid.shape)
     _kernels.log_likelihood_ratio(intensity, out, *fused)
     _kernels.log_likelihood_ratio(intensity, out_blocked, *blocked)
-    # rings whose taps reach bin k, and their explaining-away neighbours
-    first = mm._first_bin[:, 0]
-    hit = np.flatnonzero((first <= k) & (first + 3 >= k))
-    near = np.arange(hit.min() - 1, hit.max() + 2)
-    assert np.abs(out_blocked[:, near]).max() > 1.0            # the echo is evidence there
-    np.testing.assert_allclose(out[:, near], out_blocked[:, near], rtol=1e-12, atol=1e-9)
-    far = np.setdiff1d(np.arange(sc.grid.shape[1]), np.arange(near.min() - 40, near.max() + 40))
+    # the rings with a tap on bin k (either range point, either bin of the straddle)
+    first = mm._first_bin                                            # (n_rings, n_u)
+    hit = np.flatnonzero(((first <= k) & (first + 1 >= k)).any(axis=1))
+    assert hit.size
+    cells = _kernels._SCRATCH.start + 8                              # peak, total, scratch
+    for f, b in zip(fused[cells][:2], blocked[cells][:2], strict=True):
+        np.testing.assert_allclose(f[:, hit], b[:, hit], rtol=1e-12, atol=1e-12)
+    assert np.abs(out_blocked[:, hit]).max() > 1.0                   # the echo is evidence there
+    far = np.setdiff1d(np.arange(sc.grid.shape[1]), np.arange(hit.min() - 40, hit.max() + 40))
     quiet = np.abs(out[:, far] - out_blocked[:, far])
-    assert 0.0 < quiet.max() < FLOAT32_BOUND                   # the float32 pass is in use
+    assert 0.0 < quiet.max() < FLOAT32_BOUND                         # the float32 pass is in use
 
 
 def test_fused_layout_refused_where_it_does_not_fit():
@@ -216,6 +221,9 @@ def test_llr_reads_and_writes_only_its_own_arrays(checked_llr, name, sonar_chang
                           bearing_points=points[0], range_points=points[1])
     out = np.empty(sc.grid.shape)
     pings = [intensity for _, intensity in _pings(sc)][:3]
+    loud_ends = pings[0].copy()                  # the float64 redo at the first and last rings
+    loud_ends[:, [0, 1, -2, -1]] *= 1e8
+    pings += [loud_ends, np.full_like(loud_ends, 1e20)]
     for fused in (True, False):
         state = _kernels.prepare_llr(mm, LLR_LIMIT, fused=fused)
         for intensity in pings:

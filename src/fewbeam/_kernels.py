@@ -105,10 +105,11 @@ def exp_f32(x):
 def exp_nonpositive_f32(x):
     """e^x of a float32 ``x`` ≤ 0 (clamped below at −80), relative error < 6e-7.
 
-    :func:`exp_f32` with a one-step reduction r = x − k·ln2 (one fused
-    multiply-add where the processor has it, otherwise up to 1e-6 more for
-    x ≥ −17) and no upper clamp, for the measurement pass's eight exponentials
-    per cell (arguments ℓ − max ℓ) and the explaining away's (all ≤ 0).
+    :func:`exp_f32` with a one-step reduction r = x − k·ln2 in one fused
+    multiply-add (without one, as on processors or numba targets without FMA,
+    the error is < 1e-6 for x ≥ −17 and < 5e-6 below) and no upper clamp, for
+    the measurement pass's eight exponentials per cell (arguments ℓ − max ℓ) and
+    the explaining away's (all ≤ 0).
     """
     x = max(x, np.float32(-80.0))
     t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
@@ -215,8 +216,9 @@ def _echo_intensity(x_m, y_m, lateral, sag, share, pose_x, pose_y, heading, gain
 #   where a tap is loud (:data:`LOUD`) are then redone in float64
 #   (:func:`_cells_fused_exact`); other layouts take the float64 blocked passes
 #   (:func:`_cells_blocked`) through scratch arrays;
-# * branch-free float32 ``exp`` and ``log`` (:func:`exp_f32`, :func:`log_f32`)
-#   that the compiler inlines and vectorizes, where the library calls stay scalar;
+# * branch-free float32 ``exp`` and ``log`` (:func:`exp_f32`,
+#   :func:`exp_nonpositive_f32`, :func:`log_f32`) that the compiler inlines and
+#   vectorizes, where the library calls stay scalar;
 # * the explaining-away denominator and Λ's logarithm merged into one logarithm
 #   per cell, with per-ring factors;
 # * LLVM vectorizes a loop only if the run-time checks that its arrays do not
@@ -240,7 +242,7 @@ _TAPS = 3
 """Taps (beam × bin) per pass of the blocked product; the pass is written out."""
 
 _LANES = 8
-"""Ring padding: one float32 AVX vector."""
+"""Ring padding of the blocked layout (the fused one pads to :data:`_EXACT_BLOCK`)."""
 
 _EXACT_BLOCK = 16
 """Rings per block of the fused layout's float64 redo (the ring padding of that layout):
@@ -261,8 +263,9 @@ LOUD = 1000.0
 
 The float32 pass rounds sums of products up to g·x: below LOUD it differs from
 float64 by at most 2.8e-4 nats per cell (median 6e-8) on 300 pings 3–60 m from
-an obstacle, for each preset; from x ~ 1e5 up it would lose up to 0.2 nats where two loud cells are
-told apart by their difference.  On straight runs through the default maps
+an obstacle, for each preset (measured, not a bound: echoes held just below
+LOUD in every beam reach ~1e-3); from x ~ 1e5 up it would lose up to 0.2 nats
+where two loud cells are told apart by their difference.  On straight runs through the default maps
 0.8 blocks of 16 rings per ping have a tap this loud (docs/model.md §8)."""
 _X_MAX = 1e30
 """Taps are clipped to this in the float32 pass (which is redone in float64 far below it)."""
@@ -551,7 +554,7 @@ def _llr(intensity, out, g, const, g32, const32, const_ref, gather, inv_backgrou
             for n in range(n_pad):
                 top[n] = np.float64(top32[n]) + ref[n]
                 tot[n] = np.float64(tot32[n])
-        # the blocks of eight rings with a loud tap, listed without a branch
+        # the blocks of 16 rings with a loud tap, listed without a branch
         a0, a1, a2, a3, a4, a5 = taps32[0, 0], taps32[0, 1], taps32[0, 2], taps32[0, 3], \
             taps32[0, 4], taps32[0, 5]
         b0, b1, b2, b3, b4, b5 = taps32[1, 0], taps32[1, 1], taps32[1, 2], taps32[1, 3], \
@@ -587,10 +590,11 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
     ``limit`` its ``LLR_LIMIT``; ``fused``: the fused layout (None: where it fits;
     True raises ``ValueError`` where it does not).
 
-    Rings are padded to a multiple of eight with zero weights; the window sums
-    see the padded rings as absent.  The fused layout (see the section comment)
-    is used where the model's quadrature and taps fit it, in float32 with a
-    float64 copy by ring for the loud rings; otherwise rows (sector × bearing
+    Rings are padded with zero weights to a multiple of 16 (fused layout) or 8
+    (blocked); the window sums see the padded rings as absent.  The fused layout
+    (see the section comment) is used where the model's quadrature and taps fit
+    it, in float32, with a float64 copy by block of 16 rings for the loud rings;
+    otherwise rows (sector × bearing
     point) are padded to a multiple of four and taps to a multiple of three,
     with zero weights and gathers of bin 0, so the blocked loops need no
     remainders.
@@ -640,7 +644,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
         const_ref[~np.isfinite(const_ref)] = 0.0
         const32 = np.where(used, const - const_ref[:, None, :], _PAD_LOG).astype(np.float32)
         g32 = g_fast.astype(np.float32)
-        # float64 redo of the loud rings: by block of eight rings, each block contiguous
+        # float64 redo of the loud rings: by block of 16 rings, each block contiguous
         n_blocks = n_pad // _EXACT_BLOCK
         g_fast = np.ascontiguousarray(
             g_fast.reshape(n_sectors, _FUSED_POINTS, _FUSED_TAPS, n_blocks, _EXACT_BLOCK)
