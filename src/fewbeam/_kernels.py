@@ -572,6 +572,7 @@ def _llr(intensity, out, g, const, g32, const32, const_ref, gather, inv_backgrou
                 top32 = max(top32, block[n])
             loud[n_loud] = j
             n_loud += top32 >= LOUD
+        # (in this layout ``taps`` and ``ell`` are the redo's scratch for one block)
         _cells_fused_exact(g, const, x, gather, taps, loud, n_loud, ell, cells[0], cells[1])
     else:
         n_group, n_taps, n_pad = taps.shape
@@ -659,7 +660,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None) -> tuple:
         cells32 = np.zeros((2, n_sectors, n_pad), dtype=np.float32)
         loudest = np.zeros(n_pad, dtype=np.float32)
         loud = np.zeros(n_blocks, dtype=np.intp)
-        ell = np.zeros((2, n_sectors, _EXACT_BLOCK))
+        ell = np.zeros((2, n_sectors, _EXACT_BLOCK))        # a redone block's peak, total
         rel = np.zeros((1, 1, 1), dtype=np.float32)
     else:
         n_rows = n_sectors * n_p
