@@ -82,23 +82,31 @@ def _inline(fn):
 
 
 @_inline
+def _exp_reduced(r, t):
+    """e^r · 2^k for the reduced argument |r| ≤ ln2/2 and t = x·log2(e) + 1.5·2^23 + 127,
+    whose low bits hold k + 127: e^r = 1 + r + r²·q(r), q a cubic fitted for
+    relative error (3.7e-7 as evaluated in float32, a few float32 ulps; a quartic
+    would give 7e-9, which float32 cannot hold)."""
+    q = (((np.float32(0.008186302) * r + np.float32(0.041840017)) * r
+          + np.float32(0.16668347)) * r + np.float32(0.49999693))
+    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
+    return (q * (r * r) + r + np.float32(1.0)) * scale
+
+
+@_inline
 def exp_f32(x):
     """e^x of a float32 ``x`` clamped to [−80, 80], relative error < 4e-7.
 
     Cody–Waite reduction x = k ln2 + r, |r| ≤ ln2/2, with k rounded by the
-    1.5·2^23 trick so that its bits give 2^k by one shift; e^r = 1 + r + r²·q(r)
-    with q a cubic fitted for relative error (3.7e-7 as evaluated in float32, a
-    few float32 ulps; a quartic would give 7e-9, which float32 cannot hold).
+    1.5·2^23 trick so that its bits give 2^k by one shift; e^r by
+    :func:`_exp_reduced`.
     """
     x = min(max(x, np.float32(-80.0)), np.float32(80.0))
     t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
     k = t - np.float32(12583039.0)
     r = x - k * np.float32(0.693359375)
     r = r + k * np.float32(2.12194440e-4)                             # ln2 = 0.693359375 − 2.12e-4
-    q = (((np.float32(0.008186302) * r + np.float32(0.041840017)) * r
-          + np.float32(0.16668347)) * r + np.float32(0.49999693))
-    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
-    return (q * (r * r) + r + np.float32(1.0)) * scale
+    return _exp_reduced(r, t)
 
 
 @_inline
@@ -115,10 +123,7 @@ def exp_nonpositive_f32(x):
     t = x * np.float32(1.4426950408889634) + np.float32(12583039.0)   # 1.5·2^23 + 127
     k = t - np.float32(12583039.0)
     r = x - k * np.float32(0.6931471805599453)
-    q = (((np.float32(0.008186302) * r + np.float32(0.041840017)) * r
-          + np.float32(0.16668347)) * r + np.float32(0.49999693))
-    scale = np.int32(np.float32(t).view(np.int32) << 23).view(np.float32)   # k + 127 → 2^k
-    return (q * (r * r) + r + np.float32(1.0)) * scale
+    return _exp_reduced(r, t)
 
 
 @_inline
