@@ -1,0 +1,148 @@
+"""``fewbeam calibrate``: the cell geometry against brute force, the tallies on known beliefs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fewbeam.campaign.calibration import (
+    PROBABILITY_EDGES,
+    STREAMS_EXPERIMENT,
+    Tally,
+    cell_distance_m,
+    probability_bin,
+    run_maps,
+    score_pings,
+)
+from fewbeam.campaign.experiments import load_experiment
+from fewbeam.campaign.runner import run_batch
+from fewbeam.scenario import Scenario
+from fewbeam.sonar import preset
+from fewbeam.world import Obstacles
+
+
+def _brute_distance(rho, phi, r_lo, r_hi, a_lo, a_hi, n=400):
+    """Distance from a point to a dense polar sampling of the annular sector, and the
+    sampling's worst error bound (half the diagonal of one sampling step)."""
+    r, a = np.meshgrid(np.linspace(r_lo, r_hi, n), np.linspace(a_lo, a_hi, n))
+    px, py = rho * math.cos(phi), rho * math.sin(phi)
+    d = np.hypot(r * np.cos(a) - px, r * np.sin(a) - py).min()
+    step = math.hypot((r_hi - r_lo) / (n - 1), r_hi * (a_hi - a_lo) / (n - 1))
+    return d, 0.5 * step
+
+
+def _random_cases(rng, count):
+    for _ in range(count):
+        r_lo = rng.choice([0.0, rng.uniform(0.0, 60.0)])
+        r_hi = r_lo + rng.uniform(0.2, 15.0)
+        width = rng.uniform(0.01, math.radians(170.0))
+        a_lo = rng.uniform(-math.pi, math.pi - width)
+        kind = rng.integers(4)
+        if kind == 0:                        # inside or just around the cell
+            rho = rng.uniform(max(r_lo - 3.0, 0.0), r_hi + 3.0)
+            phi = rng.uniform(a_lo - 0.2, a_lo + width + 0.2)
+        elif kind == 1:                      # anywhere, in any turn
+            rho = rng.uniform(0.0, 2.5 * r_hi)
+            phi = rng.uniform(-3.0 * math.pi, 3.0 * math.pi)
+        elif kind == 2:                      # near a radial edge
+            rho = rng.uniform(0.0, r_hi + 5.0)
+            phi = (a_lo if rng.random() < 0.5 else a_lo + width) + rng.normal(0.0, 0.05)
+        else:                                # behind the vehicle
+            rho = rng.uniform(0.0, 30.0)
+            phi = a_lo + width / 2 + math.pi + rng.normal(0.0, 0.3)
+        yield rho, phi, r_lo, r_hi, a_lo, a_lo + width
+
+
+def test_cell_distance_matches_a_dense_sampling_of_the_cell():
+    rng = np.random.default_rng(13)
+    for rho, phi, r_lo, r_hi, a_lo, a_hi in _random_cases(rng, 400):
+        d = cell_distance_m(np.array([rho]), np.array([phi]), [r_lo, r_hi], [[a_lo, a_hi]])
+        assert d.shape == (1, 1, 1)
+        brute, tol = _brute_distance(rho, phi, r_lo, r_hi, a_lo, a_hi)
+        # the sampled points are in the cell, so the exact distance is never larger
+        assert brute - tol - 1e-9 <= d[0, 0, 0] <= brute + 1e-9, (rho, phi, r_lo, r_hi, a_lo,
+                                                                  a_hi)
+
+
+def test_disc_cell_intersection_matches_a_dense_sampling():
+    """A disc of radius R intersects a cell iff some point of the cell is within R of its
+    centre; checked on random discs against the sampled cell, away from tangency."""
+    rng = np.random.default_rng(7)
+    decided = 0
+    for rho, phi, r_lo, r_hi, a_lo, a_hi in _random_cases(rng, 300):
+        radius = rng.uniform(0.1, 6.0)
+        d = cell_distance_m(rho, phi, [r_lo, r_hi], [[a_lo, a_hi]])[0, 0]
+        brute, tol = _brute_distance(rho, phi, r_lo, r_hi, a_lo, a_hi)
+        if abs(brute - radius) > tol + 1e-6:
+            assert (d <= radius) == (brute <= radius)
+            decided += 1
+    assert decided > 250
+
+
+def test_cell_distance_over_a_whole_grid_broadcasts():
+    grid = Scenario.build(preset("three")).grid
+    rho, phi = np.array([[30.0, 5.0], [70.0, 20.0]]), np.radians([[-12.0, 0.0], [15.0, 90.0]])
+    d = cell_distance_m(rho, phi, grid.ring_edges_m, grid.sector_edges_rad)
+    assert d.shape == (2, 2, *grid.shape)
+    sector, ring = grid.locate(rho, phi)
+    for i in range(2):
+        for j in range(2):
+            if sector[i, j] >= 0:
+                assert d[i, j, sector[i, j], ring[i, j]] == 0.0
+    assert sector[1, 1] == -1                   # 90° to port: in no sector
+    port_edge = grid.sector_edges_rad[-1, 1]
+    assert d[1, 1].min() == pytest.approx(20.0 * math.sin(math.pi / 2 - port_edge))
+
+
+def test_probability_bins_are_half_open_and_include_one():
+    p = np.array([0.0, 1e-10, 1e-6, 0.5, 0.99, 0.999, 1.0 - 1e-10, 1.0])
+    assert probability_bin(p).tolist() == [0, 0, 1, 5, 7, 8, 8, 8]
+    assert PROBABILITY_EDGES.size == 10
+
+
+def _one_obstacle(grid, belief_at):
+    """Tally of one ping at the origin heading +x, an obstacle of 2 m dead ahead at 30 m, and
+    a belief of 1e-6 except 0.9 in the cells ``belief_at`` lists (sector, range m)."""
+    obstacles = Obstacles(np.array([30.0]), np.array([0.0]), 2.0, -30.0)
+    belief = np.full(grid.shape, 1e-6)
+    for sector, range_m in belief_at:
+        belief[sector, int(range_m // grid.cell_length_m)] = 0.9
+    tally = Tally.empty(grid)
+    score_pings(tally, grid, obstacles, np.zeros((1, 3)), belief[None])
+    return tally
+
+
+def test_an_obstacle_is_shown_elsewhere_only_or_missing():
+    grid = Scenario.build(preset("three")).grid
+    centre, band = 1, 2                     # nearest point at 28 m: centre sector, 20–30 m
+    shown = _one_obstacle(grid, [(centre, 28.1)])
+    elsewhere = _one_obstacle(grid, [(centre, 35.0)])       # 3 m beyond its far side
+    # 13 m beyond it, and a side sector 5 m off its centre at 60 m
+    missing = _one_obstacle(grid, [(centre, 45.0), (0, 60.0)])
+    assert shown.obstacles[centre, band].tolist() == [1, 0, 0]
+    assert elsewhere.obstacles[centre, band].tolist() == [0, 1, 0]
+    assert missing.obstacles.sum() == 1 and missing.obstacles[centre, band].tolist() == [0, 0, 1]
+    # occupied: the cells within 2 m + one ring length of the centre, only in the centre sector
+    # (the side sectors start 9.7° off the bow: 5 m away at 30 m)
+    rings = np.flatnonzero(np.abs(grid.ring_centres_m - 30.0)
+                           <= 2.0 + grid.cell_length_m + grid.cell_length_m / 2)
+    assert shown.occupied.sum() == rings.size
+    assert shown.occupied[centre].sum() == rings.size
+    assert shown.cell_pings.sum() == grid.size
+    # the one cell at 0.9 is occupied, in bin [0.9, 0.99)
+    assert shown.occupied[centre, band, 6] == 1 and shown.cell_pings[centre, band, 6] == 1
+    assert shown.p_occupied_sum[centre, band, 6] == pytest.approx(0.9)
+
+
+def test_the_maps_and_noise_are_the_campaigns():
+    """Each calibrated episode is the density experiment's 10-obstacle episode of that map."""
+    experiment = load_experiment(STREAMS_EXPERIMENT)
+    setting = next(s.index for s in experiment.settings if s.world.n_obstacles == 10)
+    rows = run_batch(experiment.source, setting, (0, 1, 2), 0)
+    stored = sorted(row[6] for row in rows if row[4] == "single" and row[5] == "auto")
+    tally = run_maps("single", (0, 1, 2), 0)
+    assert sum(tally.outcomes.values()) == 3
+    assert sorted(o for o, k in tally.outcomes.items() for _ in range(k)) == sorted(
+        str(o) for o in stored)
