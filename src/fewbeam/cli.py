@@ -10,6 +10,8 @@ Subcommands::
     fewbeam run CONFIG.toml --out DIR       a user's experiment
     fewbeam report DIR                      DIR/report.md from the database
     fewbeam export DIR [--output FILE|-]    the episode table as CSV
+    fewbeam calibrate [--sonar S …] [--maps N] [--seed S] [--workers K] [--out DIR]
+                                            the belief scored against the true sea
     fewbeam plot FIGURE [--sonar S] [--out FILE|DIR]
         FIGURE: beam-pattern (fig0), returns (fig9), background, polar-map (fig1),
                 propagation (fig2), local-map (fig8)
@@ -261,6 +263,23 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    """Score every sonar's belief against the true sea on paired maps; files and a table."""
+    from .campaign.calibration import calibrate, check_calibration, check_table
+
+    sonars = args.sonar or list(PRESETS)
+    check_calibration(sonars, args.out, maps=args.maps, seed=args.seed, workers=args.workers)
+    result = calibrate(sonars, args.out, maps=args.maps, seed=args.seed, workers=args.workers)
+    rows = result.checks()
+    print(f"calibrated {len(result.tallies)} sonar(s) on {args.maps} maps in "
+          f"{result.elapsed_s:.1f} s; acceptance checks (issue 13), 10–50 m:")
+    for line in check_table(rows, markdown=False):
+        print("  " + line)
+    print(f"{sum(r.ok for r in rows)} of {len(rows)} rows pass; wrote "
+          + ", ".join(str(f) for f in result.files))
+    return 0
+
+
 def cmd_export(args) -> int:
     from .campaign.store import Store
 
@@ -394,6 +413,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("config", metavar="CONFIG.toml")
     campaign_options(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "calibrate", help="score the onboard belief against the true obstacles",
+        description="Run each sonar's own policy on N paired maps of the paper's default "
+                    "scenario (those of the density experiment's 10-obstacle setting) and score "
+                    "the belief at every ping against the true obstacles at the true pose. "
+                    "Writes calibration.csv, obstacles.csv, bins.csv, reliability.png and "
+                    "summary.md (Brier score, calibration error, issue 13's acceptance checks) "
+                    "into --out, a new or empty directory.")
+    p.add_argument("--sonar", nargs="+", action="extend", metavar="S",
+                   help=f"preset names ({presets}) or sonar TOML files [every preset]")
+    p.add_argument("--maps", type=_whole(1), default=200, metavar="N",
+                   help="paired maps per sonar, ≥ 1 [200]")
+    p.add_argument("--seed", type=_whole(0), default=0,
+                   help="campaign seed: the maps of fewbeam reproduce --seed S, ≥ 0 [0]")
+    p.add_argument("--workers", type=_whole(1), default=1, metavar="K",
+                   help="local worker processes [1]")
+    p.add_argument("--out", default="fewbeam-calibration", metavar="DIR",
+                   help="output directory, new or empty [fewbeam-calibration]")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("report", help="write DIR/report.md from a campaign database")
     p.add_argument("directory", metavar="DIR")

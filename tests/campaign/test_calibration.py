@@ -1,23 +1,32 @@
-"""``fewbeam calibrate``: the cell geometry against brute force, the tallies on known beliefs."""
+"""``fewbeam calibrate``: the cell geometry against brute force, the tallies on known beliefs,
+the command end to end on two maps, and its refusals."""
 
 from __future__ import annotations
 
+import csv
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fewbeam.campaign.calibration import (
+    BINS_COLUMNS,
+    CALIBRATION_COLUMNS,
+    OBSTACLES_COLUMNS,
     PROBABILITY_EDGES,
     STREAMS_EXPERIMENT,
     Tally,
     cell_distance_m,
+    n_bands,
     probability_bin,
     run_maps,
     score_pings,
 )
 from fewbeam.campaign.experiments import load_experiment
-from fewbeam.campaign.runner import run_batch
+from fewbeam.campaign.runner import run_batch, streams
+from fewbeam.cli import main
+from fewbeam.episode import run_episode
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Obstacles
@@ -146,3 +155,84 @@ def test_the_maps_and_noise_are_the_campaigns():
     assert sum(tally.outcomes.values()) == 3
     assert sorted(o for o, k in tally.outcomes.items() for _ in range(k)) == sorted(
         str(o) for o in stored)
+
+
+def _read(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        return reader.fieldnames, list(reader)
+
+
+def test_calibrate_end_to_end(tmp_path, capsys):
+    out = tmp_path / "calib"
+    assert main(["calibrate", "--sonar", "single", "--maps", "2", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "(a) occupied at p ≥ 0.99" in printed and "rows pass" in printed
+    assert sorted(p.name for p in out.iterdir()) == ["bins.csv", "calibration.csv",
+                                                    "obstacles.csv", "reliability.png",
+                                                    "summary.md"]
+    grid = Scenario.build(preset("single")).grid
+    columns, cal = _read(out / "calibration.csv")
+    assert tuple(columns) == CALIBRATION_COLUMNS
+    assert len(cal) == grid.n_sectors * n_bands(grid) * (PROBABILITY_EDGES.size - 1)
+    assert all(0 <= int(r["occupied"]) <= int(r["cell_pings"]) for r in cal)
+    assert {r["sonar"] for r in cal} == {"single"}
+    pings = 0
+    sc = Scenario.build(preset("single"))
+    for m in range(2):
+        map_rng, sensor, motion = streams(0, STREAMS_EXPERIMENT, m)
+        pings += run_episode(sc, sc.policy("auto"), sc.obstacles(map_rng), sensor, motion).pings
+    assert sum(int(r["cell_pings"]) for r in cal) == pings * grid.size
+    columns, obs = _read(out / "obstacles.csv")
+    assert tuple(columns) == OBSTACLES_COLUMNS
+    assert len(obs) == grid.n_sectors * n_bands(grid)
+    for r in obs:
+        assert (int(r["shown"]) + int(r["elsewhere_only"]) + int(r["missing"])
+                == int(r["obstacle_pings"]))
+    assert sum(int(r["obstacle_pings"]) for r in obs) > 0
+    columns, bins = _read(out / "bins.csv")
+    assert tuple(columns) == BINS_COLUMNS
+    for b, c in zip(bins, cal, strict=True):
+        n = int(c["cell_pings"])
+        assert [b[k] for k in CALIBRATION_COLUMNS] == [c[k] for k in CALIBRATION_COLUMNS]
+        if n:
+            assert float(c["p_lo"]) <= float(b["p_sum"]) / n <= float(c["p_hi"])
+    summary = (out / "summary.md").read_text()
+    assert "Brier" in summary and "Acceptance checks" in summary
+    assert (out / "reliability.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--sonar", "five"], "--sonar five: sonar 'five' is neither a preset"),
+    (["--sonar", "single", "single"], "--sonar single: sonar 'single' is given twice"),
+    (["--sonar", "missing.toml"], "--sonar missing.toml:"),
+])
+def test_bad_sonars_are_refused_before_any_work(tmp_path, capsys, argv, message):
+    out = tmp_path / "calib"
+    assert main(["calibrate", *argv, "--maps", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fewbeam: error: ") and message in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("maps", ["0", "-3", "two"])
+def test_maps_below_one_are_refused(tmp_path, capsys, maps):
+    with pytest.raises(SystemExit) as exit_:
+        main(["calibrate", "--maps", maps, "--out", str(tmp_path / "x")])
+    assert exit_.value.code == 2
+    assert "--maps" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_unusable_output_directories_are_refused(tmp_path, capsys, unwritable):
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "notes.txt").write_text("mine")
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    for out, message in ((full, "is not empty"), (a_file, "is a file, not a directory"),
+                         (unwritable / "x", "cannot be created")):
+        assert main(["calibrate", "--sonar", "single", "--maps", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"fewbeam: error: --out {out}: ") and message in err, err
+    assert sorted(p.name for p in full.iterdir()) == ["notes.txt"]
