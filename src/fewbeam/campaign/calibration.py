@@ -530,9 +530,9 @@ def check_table(rows: list[CheckRow], *, markdown: bool) -> list[str]:
             "(b) obstacle-pings missing", f"(c) worst bin gap (n ≥ {MIN_BIN_CELL_PINGS})", "all")
     body = []
     for r in rows:
-        a = (f"{_percent(r.confident_occupied, r.confident)} of {r.confident}"
-             if r.confident else "none at p ≥ 0.99")
-        b = f"{_percent(r.missing, r.obstacle_pings)} of {r.obstacle_pings}"
+        a = (f"{_percent(r.confident_occupied, r.confident)} "
+             f"({r.confident_occupied}/{r.confident})" if r.confident else "none at p ≥ 0.99")
+        b = f"{_percent(r.missing, r.obstacle_pings)} ({r.missing}/{r.obstacle_pings})"
         c = (f"{r.worst_gap:.3f} in {_bin_label(r.worst_bin)}" if r.worst_bin >= 0
              else "no bin that full")
         body.append((r.sonar, str(r.sector), f"{r.range_lo_m:g}–{r.range_hi_m:g}",
