@@ -71,9 +71,9 @@ def test_runs_must_be_positive(refused, runs):
 
 def test_an_absurd_runs_option_is_refused(refused):
     err = refused("reproduce", "density", "--runs", "100000000000", "--out", "r")
-    assert err.startswith("fewbeam: error: --runs 100000000000 asks for 4e+12 episodes "
-                          "(density: 10 setting(s) × 100000000000 maps × 4 vehicles); stored at "
-                          "≥ 100 B each they need ≥ 400 TB, more than SQLite's limit of ")
+    assert err.startswith("fewbeam: error: --runs 100000000000 asks for 5e+12 episodes "
+                          "(density: 10 setting(s) × 100000000000 maps × 5 vehicles); stored at "
+                          "≥ 100 B each they need ≥ 500 TB, more than SQLite's limit of ")
 
 
 def test_an_absurd_runs_in_a_file_is_refused_naming_the_file(refused, tmp_path):

@@ -5,7 +5,7 @@ An experiment file (TOML) has these keys; every one but ``name`` is optional::
     name = "density"                 # also the key of its rows in the store
     description = "..."
     runs = 1000                      # paired maps per setting
-    sonars = ["single", "three"]     # presets, TOML paths, or inline tables
+    sonars = ["single", "three", "three-fan"]   # presets, TOML paths, or inline tables
     policies = ["auto", "never-avoid", "oracle"]
     [world]        # WorldConfig fields          (the base setting)
     [environment]  # the true Environment
@@ -42,9 +42,11 @@ SECTIONS = {"world": WorldConfig, "environment": Environment, "estimate": Enviro
 BASELINES = ("never-avoid", "oracle")
 """Policies that do not use the sonar: run once per map, stored with sonar "-"."""
 
-DEFAULT_SONARS = ("single", "three")
+DEFAULT_SONARS = ("single", "three", "three-fan")
 DEFAULT_POLICIES = ("auto", "never-avoid", "oracle")
-"""What an experiment file that does not list ``sonars`` or ``policies`` runs."""
+"""What an experiment file that does not list ``sonars`` or ``policies`` runs: the one-beam
+sonar and both three-beam layouts (conical and fan side beams), each with its own policy, and
+the two baselines.  The report compares every sonar with the first one listed."""
 
 _TOP_KEYS = {"name", "description", "runs", "sonars", "policies", "vary", *SECTIONS}
 
