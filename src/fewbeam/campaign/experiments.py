@@ -152,6 +152,18 @@ def _build(data: dict, *, where: str) -> Experiment:
         raise ConfigError(f"{where}: policies: each policy may be listed once, got "
                           f"{', '.join(policies)}")
     policies = tuple(policies)
+    settings = build_settings(data, where=where)
+    source = json.loads(json.dumps(data, sort_keys=True, default=str))
+    return Experiment(name, str(data.get("description", "")), runs, sonars, policies,
+                      settings, source, where)
+
+
+def build_settings(data: dict, *, where: str) -> tuple[Setting, ...]:
+    """The settings of an experiment table (its base sections and ``[vary]``), validated.
+
+    What :func:`load_experiment` builds, without the sonars: the report uses it
+    on a stored experiment to know each setting's world.
+    """
     for key in SECTIONS:
         if not isinstance(data.get(key, {}), dict):
             raise ConfigError(f"{where}: [{key}]: expected a table")
@@ -186,6 +198,4 @@ def _build(data: dict, *, where: str) -> Experiment:
             build(Environment, estimate_table, where=here, prefix="estimate."),
             build(VehicleConfig, tables["vehicle"], where=here, prefix="vehicle."),
             build(AvoidanceConfig, tables["avoidance"], where=here, prefix="avoidance.")))
-    source = json.loads(json.dumps(data, sort_keys=True, default=str))
-    return Experiment(name, str(data.get("description", "")), runs, sonars, policies,
-                      tuple(settings), source, where)
+    return tuple(settings)

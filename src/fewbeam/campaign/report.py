@@ -1,12 +1,18 @@
 """The campaign report: ``DIR/report.md`` and its figures, every number from the database.
 
-Per experiment and setting: collisions of every (sonar, policy) with
-Clopper–Pearson 95 % intervals, McNemar's exact test of the paired collision
-outcomes of the first two sonars *in the experiment file's order*, and their
-paired rate ratio with Tang's score interval.  The density experiment gets
-the paper's fig10 (collisions per 1000 runs vs number of obstacles, with
-intervals) and a sample run (fig6) on a map where the first two sonars'
-outcomes differ; the radius experiment's table stands beside the paper's
+Per experiment, one table: a block of rows per setting, a row per vehicle,
+with how its runs ended — collisions and failures (a collision or leaving the
+area, :data:`~fewbeam.campaign.store.FAILURES`) with Clopper–Pearson 95 %
+intervals, departures from the area, timeouts — and its mean detour over
+the runs that reached the goal.  Every sonar vehicle but the first is
+compared with the first (the first sonar of the experiment file with its
+first sonar-dependent policy: ``single (auto)`` in the paper's experiments),
+on collisions and on failures: McNemar's exact test of the paired outcomes
+and the paired rate ratio with Tang's score interval.  The density
+experiment gets the paper's fig10 (collisions per 1000 runs vs number of
+obstacles, with intervals) and a sample run (fig6) on the first map of its
+10-obstacle setting where the first sonar vehicle and another ended
+differently; the radius experiment's table stands beside the paper's
 published counts.
 
 The counts come from SQL aggregates, so writing the report takes memory
@@ -19,6 +25,7 @@ import ast
 import math
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 
@@ -26,16 +33,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from .._config import ConfigError  # noqa: E402
-from .experiments import BASELINES, DEFAULT_POLICIES  # noqa: E402
+from .experiments import BASELINES, DEFAULT_POLICIES, build_settings  # noqa: E402
 from .stats import clopper_pearson, mcnemar_counts, paired_rate_ratio_counts  # noqa: E402
-from .store import DB_NAME, Store  # noqa: E402
+from .store import DB_NAME, FAILURES, OutcomeCounts, Store  # noqa: E402
 
 PAPER_RADIUS_TABLE = {0.5: (0, 0), 1.0: (3, 0), 2.0: (19, 2), 3.0: (28, 5), 4.0: (39, 12)}
 """The paper's tab:tab5: collisions per 1000 runs, (single beam, three beams), by radius (m)."""
 
-SAMPLE_MAPS = 48
-"""The sample run is chosen among this many first maps of the 10-obstacle setting."""
-
+SAMPLE_OBSTACLES = 10
+"""The sample run (fig6) is drawn on a map of the density setting with this many obstacles
+(the paper's default scenario); the first setting when there is none."""
 
 def _label(sonar: str, policy: str) -> str:
     return policy if sonar == "-" else f"{sonar} ({policy})"
@@ -65,6 +72,30 @@ def combo_order(resolved: dict) -> list[tuple[str, str]]:
     return order
 
 
+NOTES = """How to read the tables. Every map of a setting is run once by every vehicle, with \
+the same obstacles and noise (a paired design). A run ends at the goal (the far edge of the \
+area), in a **collision**, by **leaving the area** (sideways or backward), or at the time \
+limit (**timeout**: still travelling).
+
+* **Failure** = a collision or leaving the area: a vehicle that leaves the area has not \
+reached its goal. A timeout is counted apart, as neither a failure nor a success. \
+Collisions are also shown, and tested, on their own.
+* Counts are out of the setting's maps (the paired runs), with Clopper–Pearson 95 % \
+intervals in brackets, in runs.
+* **Mean detour** (m): path length minus the straight distance from the start to the goal \
+line (the area's length), averaged over the runs that reached the goal ("–" when none did). \
+An episode ends at the first ping past the line, so a straight run reads a little above 0 \
+(at most one ping's travel: 1.3 m at 5 kn and 2 pings a second); never-avoid's runs to the \
+goal are straight and show that offset.
+* **vs {reference}**: every other sonar vehicle against the experiment's first sonar \
+vehicle (the first of its file's `sonars`, with its first sonar-dependent policy) on the \
+same maps. *p* is McNemar's exact test of the paired outcomes (in parentheses: maps where \
+only this vehicle collided, or failed, vs maps where only {reference} did); the ratio is \
+this vehicle's rate over {reference}'s, with Tang's score 95 % interval for paired \
+proportions (below 1: fewer than {reference}). Each *p* is one comparison's, not corrected \
+for the number of comparisons in the report."""
+
+
 def write_report(directory: str | Path) -> Path:
     """Write ``report.md`` (and PNG figures) for the campaign stored in ``directory``.
 
@@ -74,19 +105,13 @@ def write_report(directory: str | Path) -> Path:
     with Store(directory, create=False) as store:
         config, version, seed = store.stored_config()
         settings = store.settings()
-        counts = store.collision_counts()
-        episodes = sum(n for _, n in counts.values())
+        counts = store.outcome_counts()
+        episodes = sum(c.episodes for c in counts.values())
         experiments: dict[str, dict] = {}
         for name, index, label, maps in settings:
             experiments.setdefault(name, {})[index] = {"label": label, "maps": maps}
-        lines = ["# fewbeam campaign report", "",
-                 f"fewbeam {version}, campaign seed {seed}, {episodes} episodes "
-                 f"(`{directory / DB_NAME}`). Collisions per setting with Clopper–Pearson 95 % "
-                 "intervals. For the first two sonars of each experiment (in the order of its "
-                 "file), *p* is McNemar's exact test of their paired collision outcomes on the "
-                 "same maps (in brackets: maps where only the first vs only the second "
-                 "collided), and the rate ratio is first/second with Tang's score 95 % interval "
-                 "for paired proportions.", ""]
+        references = set()
+        body = []
         for name, by_setting in experiments.items():
             resolved = config.get("experiments", {}).get(name, {})
             present = {(s, p) for (e, _, s, p) in counts if e == name}
@@ -94,55 +119,103 @@ def write_report(directory: str | Path) -> Path:
             combos = ([c for c in order if c in present]
                       + sorted(present - set(order), key=lambda c: (c[0] == "-", c)))
             sonar_combos = [c for c in combos if c[0] != "-"]
-            pair = sonar_combos[:2] if len(sonar_combos) >= 2 else None
-            paired = store.paired_counts(name, *pair) if pair else {}
-            lines += [f"## {name}", ""]
-            if pair:
-                lines += [f"*p* and the rate ratio compare {_label(*pair[0])} (first) with "
-                          f"{_label(*pair[1])} (second).", ""]
-            header = (["setting", "maps"] + [_label(*c) for c in combos]
-                      + ["p (paired)", "rate ratio [95 % CI]"])
-            lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-            for index in sorted(by_setting):
-                s = by_setting[index]
-                cells = [s["label"], str(s["maps"])]
-                for c in combos:
-                    k, n = counts.get((name, index, *c), (0, 0))
-                    if n:
-                        lo, hi = clopper_pearson(k, n)
-                        cells.append(f"{k} [{lo * n:.1f}, {hi * n:.1f}]")
-                    else:
-                        cells.append("–")
-                if index in paired:
-                    both, only_first, only_second, neither = paired[index]
-                    test = mcnemar_counts(only_first, only_second)
-                    ratio = paired_rate_ratio_counts(both, only_first, only_second, neither)
-                    cells.append(f"{test.p_value:.3g} ({test.only_first} vs {test.only_second})")
-                    cells.append(_ratio_text(ratio))
-                else:
-                    cells += ["–", "–"]
-                lines.append("| " + " | ".join(cells) + " |")
-            lines.append("")
+            reference = sonar_combos[0] if sonar_combos else None
+            others = sonar_combos[1:]
+            if others:
+                references.add(_label(*reference))
+            body += _experiment_table(store, name, resolved, by_setting, combos, reference,
+                                      others, counts)
             if name == "density":
                 figure = _density_figure(name, by_setting, combos, counts,
                                          directory / "fig10-density.png")
-                lines += [f"![collisions per 1000 runs vs number of obstacles]({figure.name})",
-                          "", "Collisions per 1000 runs with Clopper–Pearson 95 % intervals "
-                          "(the markers of each vehicle are shifted sideways so that their "
-                          "intervals do not overlap).", ""]
-            if name == "radius" and pair:
-                lines += _radius_table(name, by_setting, pair, counts)
-            if name == "density" and resolved and pair:
-                lines += _sample_run(store, name, resolved["source"], by_setting, combos, pair,
-                                     seed, directory)
+                body += [f"![collisions per 1000 runs vs number of obstacles]({figure.name})",
+                         "", "Collisions per 1000 runs with Clopper–Pearson 95 % intervals "
+                         "(the markers of each vehicle are shifted sideways so that their "
+                         "intervals do not overlap).", ""]
+            if name == "radius" and sonar_combos:
+                body += _radius_table(name, by_setting, sonar_combos, counts)
+            if name == "density" and resolved and others:
+                body += _sample_run(store, name, resolved["source"], by_setting, combos,
+                                    reference, others, seed, directory)
+        shown = ", ".join(sorted(references)) or "the first sonar vehicle"
+        lines = ["# fewbeam campaign report", "",
+                 f"fewbeam {version}, campaign seed {seed}, {episodes} episodes "
+                 f"(`{directory / DB_NAME}`).", "", NOTES.format(reference=shown), "", *body]
     path = directory / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
-def _ratio_text(r) -> str:
+def _experiment_table(store, name, resolved, by_setting, combos, reference, others,
+                      counts) -> list[str]:
+    """The experiment's table: per setting, a row per vehicle (see the module docstring)."""
+    lengths = _goal_distances(resolved)
+    collided = {c: store.paired_counts(name, reference, c) for c in others}
+    failed = {c: store.paired_counts(name, reference, c, events=FAILURES) for c in others}
+    lines = [f"## {name}", ""]
+    header = ["setting", "vehicle", "collisions [95 % CI]", "left the area", "timeout",
+              "failures [95 % CI]", "mean detour (m)"]
+    if others:
+        ref = _label(*reference)
+        lines += [f"Compared with {ref}: " + ", ".join(_label(*c) for c in others) + ".", ""]
+        header += [f"collisions vs {ref}: p; ratio [95 % CI]",
+                   f"failures vs {ref}: p; ratio [95 % CI]"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for index in sorted(by_setting):
+        s = by_setting[index]
+        for k, combo in enumerate(combos):
+            c = counts.get((name, index, *combo))
+            cells = [f"{s['label']} ({s['maps']} maps)" if k == 0 else "", _label(*combo)]
+            if c is None:
+                cells += ["–"] * (len(header) - 2)
+            else:
+                length = lengths.get(index, math.nan)
+                detour = c.goal_path_m - length
+                cells += [_count_text(c.collision, c.episodes), str(c.left_area),
+                          str(c.timeout), _count_text(c.failures, c.episodes),
+                          "–" if math.isnan(detour) else f"{detour:.1f}"]
+                if others:
+                    if combo == reference:
+                        cells += ["(reference)", "(reference)"]
+                    elif combo in others:
+                        cells += [_comparison_text(collided[combo].get(index), "collisions"),
+                                  _comparison_text(failed[combo].get(index), "failures")]
+                    else:
+                        cells += ["–", "–"]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _goal_distances(resolved: dict) -> dict[int, float]:
+    """{setting: straight distance from the start to the goal line, m} of a stored experiment
+    (empty if its settings cannot be rebuilt here)."""
+    try:
+        settings = build_settings(resolved.get("source", {}), where=resolved.get("name", ""))
+    except ConfigError:
+        return {}
+    return {s.index: s.world.length_m - s.world.start.x_m for s in settings}
+
+
+def _count_text(k: int, n: int) -> str:
+    lo, hi = clopper_pearson(k, n)
+    return f"{k} [{lo * n:.1f}, {hi * n:.1f}]"
+
+
+def _comparison_text(table, events: str) -> str:
+    """McNemar's p (discordant maps) and the paired rate ratio of one paired 2×2 table: the
+    compared vehicle is the table's second, the reference its first."""
+    if table is None:
+        return "–"
+    both, only_reference, only_this, neither = table
+    test = mcnemar_counts(only_this, only_reference)
+    ratio = paired_rate_ratio_counts(both, only_this, only_reference, neither)
+    return (f"{test.p_value:.2g} ({test.only_first} vs {test.only_second}); "
+            + _ratio_text(ratio, events))
+
+
+def _ratio_text(r, events: str = "collisions") -> str:
     if math.isnan(r.ratio):
-        return "– (no collisions)"
+        return f"– (no {events})"
 
     def fmt(v):
         return "∞" if math.isinf(v) else f"{v:.2g}"
@@ -163,11 +236,11 @@ def _density_figure(name, by_setting, combos, counts, path: Path) -> Path:
     for k, combo in enumerate(combos):
         xs, ys, lows, highs = [], [], [], []
         for xi, i in zip(x, order, strict=True):
-            c, n = counts.get((name, i, *combo), (0, 0))
-            if not n:
+            c = counts.get((name, i, *combo))
+            if c is None:
                 continue
-            lo, hi = clopper_pearson(c, n)
-            rate = 1000.0 * c / n
+            lo, hi = clopper_pearson(c.collision, c.episodes)
+            rate = 1000.0 * c.collision / c.episodes
             xs.append(xi + (k - (len(combos) - 1) / 2.0) * shift)
             ys.append(rate)
             lows.append(rate - 1000.0 * lo)
@@ -188,53 +261,65 @@ def _density_figure(name, by_setting, combos, counts, path: Path) -> Path:
     return path
 
 
-def _radius_table(name, by_setting, pair, counts) -> list[str]:
+def _radius_table(name, by_setting, sonar_combos, counts: dict[tuple, OutcomeCounts]
+                  ) -> list[str]:
+    ours = [f"ours {_label(*c)}" for c in sonar_combos]
+    header = ["radius (m)", "paper single", "paper three", *ours]
     lines = ["Beside the paper's tab:tab5 (collisions per 1000 runs; ours scaled to 1000 when "
-             "fewer maps were run):", "",
-             "| radius (m) | paper single | paper three | ours " + _label(*pair[0])
-             + " | ours " + _label(*pair[1]) + " |", "|---|---|---|---|---|"]
+             "fewer maps were run; the paper gives no vertical widths, so its three-beam "
+             "sonar may be either layout):", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for i in sorted(by_setting, key=lambda i: _value(by_setting[i]["label"])):
         radius = _value(by_setting[i]["label"])
-        paper = PAPER_RADIUS_TABLE.get(radius, ("–", "–"))
-        ours = []
-        for c in pair:
-            k, n = counts.get((name, i, *c), (0, 0))
-            ours.append(f"{1000 * k / n:.0f}" if n else "–")
-        lines.append(f"| {radius:g} | {paper[0]} | {paper[1]} | {ours[0]} | {ours[1]} |")
+        cells = [f"{radius:g}", *map(str, PAPER_RADIUS_TABLE.get(radius, ("–", "–")))]
+        for combo in sonar_combos:
+            c = counts.get((name, i, *combo))
+            cells.append(f"{1000 * c.collision / c.episodes:.0f}" if c else "–")
+        lines.append("| " + " | ".join(cells) + " |")
     return lines + [""]
 
 
-def choose_sample_map(outcomes: dict[int, dict], pair) -> tuple[int, str] | None:
-    """The first map on which the pair's outcomes differ, else the first with a collision.
+class SampleMap(NamedTuple):
+    """The map of the sample run (fig6) and why it was chosen."""
 
-    Returns (map id, why it was chosen), or None when no map is stored.
+    map_id: int
+    differ: bool
+    """Whether the sonars' outcomes differ on it (else it is map 0, the fallback)."""
+    why: str
 
-    >>> pair = [("single", "auto"), ("three", "auto")]
-    >>> choose_sample_map({0: {pair[0]: "goal", pair[1]: "goal"},
-    ...                    1: {pair[0]: "goal", pair[1]: "collision"}}, pair)
-    (1, 'the first map on which single (auto) and three (auto) ended differently')
+
+def choose_sample_map(store: Store, experiment: str, setting: int, reference: tuple[str, str],
+                      others: list[tuple[str, str]]) -> SampleMap | None:
+    """The map of fig6: the first of a setting on which ``reference`` and one of ``others``
+    (each a (sonar, policy)) ended differently, from the stored episodes.
+
+    When they ended alike on every stored map: map 0, saying so; None when
+    map 0 is not stored either.
     """
-    maps = sorted(m for m, o in outcomes.items() if all(c in o for c in pair))
-    if not maps:
+    map_id = store.first_differing_map(experiment, setting, reference, others)
+    if map_id is not None:
+        outcomes = store.outcomes(experiment, setting, range(map_id, map_id + 1))[map_id]
+        differ = [c for c in others if outcomes.get(c, outcomes[reference])
+                  != outcomes[reference]]
+        return SampleMap(map_id, True,
+                         f"the first on which {_label(*reference)} ended differently from "
+                         + " and ".join(_label(*c) for c in differ))
+    if not store.outcomes(experiment, setting, range(0, 1)).get(0):
         return None
-    for m in maps:
-        if outcomes[m][pair[0]] != outcomes[m][pair[1]]:
-            return m, (f"the first map on which {_label(*pair[0])} and {_label(*pair[1])} "
-                       "ended differently")
-    for m in maps:
-        if "collision" in outcomes[m].values():
-            return m, (f"no map among these on which {_label(*pair[0])} and "
-                       f"{_label(*pair[1])} ended differently; the first with a collision")
-    return maps[0], "no map among these with a collision or different outcomes; the first map"
+    return SampleMap(0, False,
+                     f"map 0, since on no stored map did {_label(*reference)} end "
+                     "differently from " + " or ".join(_label(*c) for c in others))
 
 
-def _sample_run(store, name, source, by_setting, combos, pair, seed, directory) -> list[str]:
-    """Re-run one illustrative map of the 10-obstacle setting with every vehicle (fig6).
+def _sample_run(store, name, source, by_setting, combos, reference, others, seed,
+                directory) -> list[str]:
+    """Re-run one illustrative map of the density experiment with every vehicle (fig6).
 
-    The map is chosen from the stored outcomes (:func:`choose_sample_map`)
-    among the first :data:`SAMPLE_MAPS` maps; the episodes are re-run from
-    their stored seeds, which gives the stored episodes (tested), and the
-    caption says if an outcome differs from the stored one.
+    The setting is the one with :data:`SAMPLE_OBSTACLES` obstacles (else the
+    first); the map is chosen from the stored outcomes
+    (:func:`choose_sample_map`); the episodes are re-run from their stored
+    seeds, which gives the stored episodes (tested), and the caption says if
+    an outcome differs from the stored one.
     """
     import numpy as np
 
@@ -247,14 +332,16 @@ def _sample_run(store, name, source, by_setting, combos, pair, seed, directory) 
         experiment = load_experiment(source)
     except ConfigError as err:
         return [f"(No sample run: the experiment cannot be rebuilt here: {err}.)", ""]
-    chosen = next((s for s in experiment.settings if s.world.n_obstacles == 10), None)
-    if chosen is None or chosen.index not in by_setting:
+    stored = [s for s in experiment.settings if s.index in by_setting]
+    chosen = next((s for s in stored if s.world.n_obstacles == SAMPLE_OBSTACLES),
+                  stored[0] if stored else None)
+    if chosen is None:
         return []
-    outcomes = store.outcomes(name, chosen.index, range(SAMPLE_MAPS))
-    picked = choose_sample_map(outcomes, pair)
+    picked = choose_sample_map(store, name, chosen.index, reference, others)
     if picked is None:
         return []
-    map_id, why = picked
+    map_id, differ, why = picked
+    outcomes = store.outcomes(name, chosen.index, range(map_id, map_id + 1))[map_id]
     sonars = {s.name: s for s in experiment.sonars}
     first = experiment.sonars[0].name
     paths, ends, notes = {}, {}, []
@@ -268,13 +355,18 @@ def _sample_run(store, name, source, by_setting, combos, pair, seed, directory) 
         start = np.array([[world.start.x_m, world.start.y_m]])
         paths[label] = np.vstack([start] + result.history["positions"])
         ends[label] = result.outcome
-        stored = outcomes[map_id].get((sonar, policy))
+        was = outcomes.get((sonar, policy))
         notes.append(f"{label}: {result.outcome}, {result.interventions} interventions"
-                     + (f" (stored: {stored})" if stored not in (None, result.outcome) else ""))
-    figure = plots.sample_run(world, obstacles, paths, directory / "fig6-sample-run.png",
-                              outcomes=ends,
-                              title=f"density experiment, 10 obstacles, map {map_id}")
-    shown = min(SAMPLE_MAPS, by_setting[chosen.index]["maps"])
+                     + (f" (stored: {was})" if was not in (None, result.outcome) else ""))
+    n = world.n_obstacles
+    figure = plots.sample_run(
+        world, obstacles, paths, directory / "fig6-sample-run.png", outcomes=ends,
+        title=f"density experiment, {n} obstacles, map {map_id}"
+              + (": the first on which the sonars' outcomes differ" if differ
+                 else ": no stored map on which the sonars' outcomes differ"))
+    maps = by_setting[chosen.index]["maps"]
+    kind = ("chosen because the sonars' outcomes differ on it, so not a typical map" if differ
+            else "the sonars ended alike on every map")
     return [f"![sample run]({figure.name})", "",
-            f"An illustrative map, not a typical one: map {map_id} of the 10-obstacle setting, "
-            f"{why} among maps 0–{shown - 1}. " + "; ".join(notes) + ".", ""]
+            f"A sample run (fig6), {kind}: map {map_id} of the {maps} maps of the "
+            f"{n}-obstacle setting, {why}. " + "; ".join(notes) + ".", ""]

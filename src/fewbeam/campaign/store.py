@@ -22,9 +22,11 @@ from __future__ import annotations
 import ast
 import csv
 import json
+import math
 import sqlite3
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 from .._config import ConfigError
 
@@ -34,6 +36,30 @@ COLUMNS = ("experiment", "setting", "setting_label", "map_id", "sonar", "policy"
            "time_s", "path_length_m", "closest_approach_m", "interventions", "pings",
            "first_detection_range_m")
 """Columns of the episode table, in order."""
+
+OUTCOMES = ("goal", "collision", "left_area", "timeout")
+"""The stored outcomes (the values of :class:`fewbeam.episode.Outcome`)."""
+
+FAILURES = ("collision", "left_area")
+"""Outcomes that count as a failure: a vehicle that leaves the area has not reached its goal
+safely.  A timeout (still travelling at the time limit) is neither a failure nor a success."""
+
+
+class OutcomeCounts(NamedTuple):
+    """How the episodes of one (experiment, setting, sonar, policy) ended."""
+
+    episodes: int
+    goal: int
+    collision: int
+    left_area: int
+    timeout: int
+    goal_path_m: float
+    """Mean path length over the episodes that reached the goal, m (NaN if none did)."""
+
+    @property
+    def failures(self) -> int:
+        """Collisions and departures from the area (:data:`FAILURES`)."""
+        return self.collision + self.left_area
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS campaign (
@@ -173,29 +199,57 @@ class Store:
             "SELECT experiment, setting, setting_label, COUNT(DISTINCT map_id) FROM episodes "
             "GROUP BY experiment, setting ORDER BY experiment, setting").fetchall()
 
-    def collision_counts(self) -> dict[tuple[str, int, str, str], tuple[int, int]]:
-        """{(experiment, setting, sonar, policy): (collisions, episodes)}."""
+    def outcome_counts(self) -> dict[tuple[str, int, str, str], OutcomeCounts]:
+        """{(experiment, setting, sonar, policy): :class:`OutcomeCounts`}."""
         rows = self.connection.execute(
-            "SELECT experiment, setting, sonar, policy, SUM(outcome = 'collision'), COUNT(*) "
+            "SELECT experiment, setting, sonar, policy, COUNT(*), "
+            + ", ".join(f"SUM(outcome = '{o}')" for o in OUTCOMES)
+            + ", AVG(CASE WHEN outcome = 'goal' THEN path_length_m END) "
             "FROM episodes GROUP BY experiment, setting, sonar, policy")
-        return {(e, s, sonar, policy): (int(k), int(n)) for e, s, sonar, policy, k, n in rows}
+        return {(e, s, sonar, policy): OutcomeCounts(
+                    int(n), *(int(k) for k in by_outcome),
+                    math.nan if goal_path is None else float(goal_path))
+                for e, s, sonar, policy, n, *by_outcome, goal_path in rows}
 
-    def paired_counts(self, experiment: str, first: tuple[str, str], second: tuple[str, str]
+    def paired_counts(self, experiment: str, first: tuple[str, str], second: tuple[str, str],
+                      *, events: tuple[str, ...] = ("collision",)
                       ) -> dict[int, tuple[int, int, int, int]]:
-        """Per setting, the paired 2×2 table of collisions of two (sonar, policy) on the same maps.
+        """Per setting, the paired 2×2 table of two (sonar, policy) on the same maps.
 
+        A map counts as an event for a vehicle when its outcome is one of
+        ``events`` (collisions by default; :data:`FAILURES` for failures).
         Returns {setting: (both, only first, only second, neither)}.
         """
+        unknown = set(events) - set(OUTCOMES)
+        if not events or unknown:
+            raise ValueError(f"events = {events!r}: expected outcomes among {', '.join(OUTCOMES)}")
+        marks = ", ".join("?" * len(events))
         rows = self.connection.execute(
-            "SELECT a.setting, SUM(a.outcome = 'collision' AND b.outcome = 'collision'), "
-            "SUM(a.outcome = 'collision' AND b.outcome != 'collision'), "
-            "SUM(a.outcome != 'collision' AND b.outcome = 'collision'), "
-            "SUM(a.outcome != 'collision' AND b.outcome != 'collision') "
+            "SELECT setting, SUM(x AND y), SUM(x AND NOT y), SUM(NOT x AND y), "
+            "SUM(NOT x AND NOT y) FROM ("
+            f"SELECT a.setting AS setting, a.outcome IN ({marks}) AS x, "
+            f"b.outcome IN ({marks}) AS y "
             "FROM episodes AS a JOIN episodes AS b ON b.experiment = a.experiment "
             "AND b.setting = a.setting AND b.map_id = a.map_id AND b.sonar = ? AND b.policy = ? "
-            "WHERE a.experiment = ? AND a.sonar = ? AND a.policy = ? GROUP BY a.setting",
-            (*second, experiment, *first))
+            "WHERE a.experiment = ? AND a.sonar = ? AND a.policy = ?) GROUP BY setting",
+            (*events, *events, *second, experiment, *first))
         return {s: tuple(int(v) for v in counts) for s, *counts in rows}
+
+    def first_differing_map(self, experiment: str, setting: int, reference: tuple[str, str],
+                            others: list[tuple[str, str]]) -> int | None:
+        """The smallest map id of a setting on which ``reference`` and any of ``others`` (each a
+        (sonar, policy)) ended differently, or None if they never did (or nothing is stored)."""
+        if not others:
+            return None
+        which = " OR ".join("(b.sonar = ? AND b.policy = ?)" for _ in others)
+        row = self.connection.execute(
+            "SELECT MIN(a.map_id) FROM episodes AS a JOIN episodes AS b "
+            "ON b.experiment = a.experiment AND b.setting = a.setting AND b.map_id = a.map_id "
+            "WHERE a.experiment = ? AND a.setting = ? AND a.sonar = ? AND a.policy = ? "
+            f"AND ({which}) AND b.outcome != a.outcome",
+            (experiment, setting, *reference, *[v for combo in others for v in combo])
+        ).fetchone()
+        return None if row is None or row[0] is None else int(row[0])
 
     def outcomes(self, experiment: str, setting: int, map_ids: range
                  ) -> dict[int, dict[tuple[str, str], str]]:
