@@ -86,14 +86,14 @@ intervals in brackets, in runs.
 line (the area's length), averaged over the runs that reached the goal ("–" when none did). \
 An episode ends at the first ping past the line, so a straight run reads a little above 0 \
 (at most one ping's travel: 1.3 m at 5 kn and 2 pings a second); never-avoid's runs to the \
-goal are straight and show that offset.
-* **vs {reference}**: every other sonar vehicle against the experiment's first sonar \
-vehicle (the first of its file's `sonars`, with its first sonar-dependent policy) on the \
-same maps. *p* is McNemar's exact test of the paired outcomes (in parentheses: maps where \
-only this vehicle collided, or failed, vs maps where only {reference} did); the ratio is \
-this vehicle's rate over {reference}'s, with Tang's score 95 % interval for paired \
-proportions (below 1: fewer than {reference}). Each *p* is one comparison's, not corrected \
-for the number of comparisons in the report."""
+goal are straight (but for navigation error) and show that offset.
+* **vs R** (R is named in the columns' header): every other sonar vehicle against R, the \
+experiment's first sonar vehicle (the first of its file's `sonars` with its first \
+sonar-dependent policy: single (auto) in the paper's experiments), on the same maps. *p* is \
+McNemar's exact test of the paired outcomes (in parentheses: maps where only this vehicle \
+collided, or failed, vs maps where only R did); the ratio is this vehicle's rate over R's, \
+with Tang's score 95 % interval for paired proportions (below 1: fewer than R). Each *p* is \
+one comparison's, not corrected for the number of comparisons in the report."""
 
 
 def write_report(directory: str | Path) -> Path:
@@ -110,7 +110,6 @@ def write_report(directory: str | Path) -> Path:
         experiments: dict[str, dict] = {}
         for name, index, label, maps in settings:
             experiments.setdefault(name, {})[index] = {"label": label, "maps": maps}
-        references = set()
         body = []
         for name, by_setting in experiments.items():
             resolved = config.get("experiments", {}).get(name, {})
@@ -121,8 +120,6 @@ def write_report(directory: str | Path) -> Path:
             sonar_combos = [c for c in combos if c[0] != "-"]
             reference = sonar_combos[0] if sonar_combos else None
             others = sonar_combos[1:]
-            if others:
-                references.add(_label(*reference))
             body += _experiment_table(store, name, resolved, by_setting, combos, reference,
                                       others, counts)
             if name == "density":
@@ -137,10 +134,9 @@ def write_report(directory: str | Path) -> Path:
             if name == "density" and resolved and others:
                 body += _sample_run(store, name, resolved["source"], by_setting, combos,
                                     reference, others, seed, directory)
-        shown = ", ".join(sorted(references)) or "the first sonar vehicle"
         lines = ["# fewbeam campaign report", "",
                  f"fewbeam {version}, campaign seed {seed}, {episodes} episodes "
-                 f"(`{directory / DB_NAME}`).", "", NOTES.format(reference=shown), "", *body]
+                 f"(`{directory / DB_NAME}`).", "", NOTES, "", *body]
     path = directory / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
