@@ -317,7 +317,8 @@ def sample_run(world, obstacles, paths: dict, path: str | Path, *, outcomes: dic
     ax.set_xlabel("x (m); the goal is the far edge")
     ax.set_ylabel("y (m)")
     ax.set_title(title or "sample run", fontsize=9)
+    # long legend lines: at these widths a short dash-dot swatch looks solid
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0),
-              borderaxespad=0.0)
+              borderaxespad=0.0, handlelength=4.5)
     ax.grid(alpha=0.3)
     return _save(fig, path)
