@@ -59,7 +59,7 @@ def _predict_loop(n, model, state, level):
 @numba.njit
 def _measurement_loop(n, model, state, intensity):
     for _ in range(n):
-        llr_into(state.llr, intensity, model.llr, state.llr_scratch)
+        llr_into(state.llr, intensity, state.belief, model.llr, state.llr_scratch)
 
 
 @numba.njit

@@ -281,7 +281,8 @@ class TrajectoryOccupancy:
             counts = counts.reshape(samples, grid.size + 1)[:, :-1]
             fraction = np.minimum(counts * point_area / grid.cell_areas_m2().ravel(), 1.0)
             q = fraction.mean(axis=0)
-        swept = 2.0 * half * surge_m_s * horizon_s
+        # an obstacle centre within disc + obstacle radius of the path hits it
+        swept = 2.0 * (disc_radius_m + obstacle_radius_m) * surge_m_s * horizon_s
         return cls(q.reshape(grid.shape), swept * outside)
 
 
@@ -444,16 +445,16 @@ def builtin_rule(c, belief, heading, x, y, obstacles, memory, p_actions, risk):
         if c.kind == EXPECTED_LOSS:
             last_sign = memory[0]
             matvec(p, c.q_by_error[k], flat)
-            for a in range(p.size):
+            for a in range(p.size):           # the paper's sum, plus the unseen water's
+                p[a] = p[a] + c.unseen[k, a]
                 reversal = c.settings.reversal_cost if c.signs[a] * last_sign < 0.0 else 0.0
-                risk[a] = (c.deviation[k, a] + reversal
-                           + c.settings.collision_cost * (p[a] + c.unseen[k, a]))
+                risk[a] = c.deviation[k, a] + reversal + c.settings.collision_cost * p[a]
             for a in range(1, p.size):
                 if risk[a] < risk[choice]:
                     choice = a
             if choice:                          # the side of the current encounter
                 memory[0] = c.signs[choice]
-            elif p[0] + c.unseen[k, 0] < c.settings.clear_probability:
+            elif p[0] < c.settings.clear_probability:
                 memory[0] = 0.0                 # the encounter is over
         else:
             matvec(p[:1], c.u_zone[k:k + 1], flat)

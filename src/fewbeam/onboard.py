@@ -116,7 +116,7 @@ def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, l
     if level >= 0:
         predict_level_into(predicted, motion, level, belief, scratch)
         source = predicted
-    llr_into(llr, intensity, layout, llr_scratch)
+    llr_into(llr, intensity, source, layout, llr_scratch)
     bayes_update_into(belief, source, llr, log_odds_limit, scratch)
 
 

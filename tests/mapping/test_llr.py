@@ -56,15 +56,25 @@ def _pings(scenario):
         yield f"random dB {k}", 10.0 ** rng.uniform(-20.0, 20.0, shape)
 
 
+def _beliefs(scenario):
+    """The prior, and beliefs from certainly empty to certainly occupied cells."""
+    rng = np.random.default_rng(11)
+    yield "prior", scenario.grid.initial_belief()
+    for k in range(3):
+        logit = rng.uniform(-23.0, 23.0, scenario.grid.shape)
+        yield f"random belief {k}", 1.0 / (1.0 + np.exp(-logit))
+
+
 def test_llr_fast_matches_numpy(scenario):
     mm = scenario.measurement
     state = prepare_llr(mm, LLR_LIMIT)
     out = np.empty(scenario.grid.shape)
-    for name, intensity in _pings(scenario):
-        llr_into(out, intensity, *state)
-        assert np.isfinite(out).all(), name
-        np.testing.assert_allclose(out, mm.llr_reference(intensity), rtol=1e-4,
-                                   atol=1e-4, err_msg=name)
+    for label, belief in _beliefs(scenario):
+        for name, intensity in _pings(scenario):
+            llr_into(out, intensity, belief, *state)
+            assert np.isfinite(out).all(), name
+            np.testing.assert_allclose(out, mm.llr_reference(intensity, belief), rtol=1e-4,
+                                       atol=1e-4, err_msg=f"{label}, {name}")
 
 
 def test_exp_f32_matches_numpy():
@@ -119,10 +129,11 @@ def test_llr_layouts_match_numpy(bearing_points, range_points, cell_multiple, fu
     blocked = prepare_llr(mm, LLR_LIMIT, fused=False)
     out = np.empty(sc.grid.shape)
     out_blocked = np.empty(sc.grid.shape)
+    prior = sc.grid.initial_belief()
     for name, intensity in _pings(sc):
-        llr_into(out, intensity, *state)
+        llr_into(out, intensity, prior, *state)
         assert np.isfinite(out).all(), name
-        llr_into(out_blocked, intensity, *blocked)
+        llr_into(out_blocked, intensity, prior, *blocked)
         if fused:   # float32 products, redone in float64 on loud rings: see FLOAT32_BOUND
             np.testing.assert_allclose(out, out_blocked, rtol=0.0, atol=FLOAT32_BOUND,
                                        err_msg=name)
@@ -153,8 +164,9 @@ def test_fused_pass_is_redone_in_float64_where_a_tap_is_loud(k):
     intensity[:, k] *= 1e6
     out = np.empty(sc.grid.shape)
     out_blocked = np.empty(sc.grid.shape)
-    llr_into(out, intensity, *fused)
-    llr_into(out_blocked, intensity, *blocked)
+    prior = sc.grid.initial_belief()
+    llr_into(out, intensity, prior, *fused)
+    llr_into(out_blocked, intensity, prior, *blocked)
     # the rings with a tap on bin k (either range point, either bin of the straddle)
     first = mm.first_bin                                            # (n_rings, n_u)
     hit = np.flatnonzero(((first <= k) & (first + 1 >= k)).any(axis=1))
@@ -185,11 +197,12 @@ def test_llr_scratch_copies_are_independent():
     # fresh scratch is zero: the padding of the intensity rows must read as zero
     assert not any(np.any(a) for a in second[1])
     pings = [intensity for _, intensity in _pings(sc)][:2]
+    prior = sc.grid.initial_belief()
     alone = np.empty(sc.grid.shape)
-    llr_into(alone, pings[0], *first)
-    llr_into(np.empty(sc.grid.shape), pings[1], *second)
+    llr_into(alone, pings[0], prior, *first)
+    llr_into(np.empty(sc.grid.shape), pings[1], prior, *second)
     again = np.empty(sc.grid.shape)
-    llr_into(again, pings[0], *first)
+    llr_into(again, pings[0], prior, *first)
     np.testing.assert_array_equal(alone, again)
 
 
@@ -225,7 +238,7 @@ out = np.empty(sc.grid.shape)
 for fused in (True, False):
     layout, scratch = prepare_llr(mm, LLR_LIMIT, fused=fused)
     for intensity in pings:
-        llr_into(out, intensity, layout, scratch)
+        llr_into(out, intensity, sc.grid.initial_belief(), layout, scratch)
 """
 
 

@@ -89,9 +89,6 @@ where two loud cells are told apart by their difference.  On straight runs throu
 0.8 blocks of 16 rings per ping have a tap this loud (docs/model.md §8)."""
 _X_MAX = 1e30
 """Taps are clipped to this in the float32 pass (which is redone in float64 far below it)."""
-_BIG_SHIFT = 40.0
-"""Above this window maximum M the denominator is taken as M + ln π + ln(e^−M/π + others)
-rather than ln(1 + π e^M·others), so that no factor overflows float32."""
 
 
 @inline
@@ -273,67 +270,136 @@ def _cells_blocked(g, const, taps, ell, rel, peak, total, n_p):
 
 
 @inline
-def _explain_away(peak, total, scaled, rings, ring_params, out, log_q, log_pi, limit):
-    """LLR = Λ − ln[1 + π Σ_{k≠c} (e^{Λ_k} − 1)_+] per cell into ``out``, clamped and masked.
+def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_params, n_mapped,
+                  n_front, log_q, log_prior_odds, limit, out):
+    """LLR of the mapped cells into ``out``, clamped and masked, from the cell stage.
 
-    Λ = peak + ln total − ln Q from the cell stage; ``scaled`` and ``rings`` are scratch.
+    Λ = peak + ln total − ln Q; Λ̃ = ln[(1 − η) e^Λ + η e^{min(0, F)}], F the largest Λ
+    of the same sector's ``n_front`` nearer rings; the cells of rings
+    i−1..i+1 of every sector (guards included) but c itself explain c's positive
+    evidence with the odds of ``belief`` (the predicted belief; guards: the
+    prior's): LLR = ln max(L(1 + O), L + X) − ln(1 + X) where Λ̃ ≥ 0, Λ̃ elsewhere
+    (:mod:`fewbeam.mapping.measurement`).  ``work`` (4, n_sectors, n_pad) and
+    ``rings`` (8, n_pad + 2) are scratch.
+
+    Exponentials are of arguments ≤ 0 clamped at −80, so a term more than 80
+    nats below its window's largest counts as e^−80 of it: that only lowers
+    LLRs that remain above 77 − ln(1 + O) + … ≥ 54 nats, which ``limit`` (≤ 50)
+    maps to the same output.
     """
-    n_sectors, n_rings = out.shape
-    n_pad = peak.shape[1]
-    # Explaining away over the positive parts P = max(Λ, 0).  Per ring a shift
-    # R ≥ max P (max of peak, within ln Q), e^{P − R} = max(total·e^{peak − ln Q − R}, e^{−R});
-    # rings n and R live at index n + 1, with zeros for the absent rings at both ends.
-    ring_max = rings[0]
-    ring_sum = rings[1]
-    floor = rings[2]
-    valid = ring_params[2]
-    ring_max[0] = 0.0
-    ring_sum[0] = 0.0
-    ring_max[n_pad + 1] = 0.0
-    ring_sum[n_pad + 1] = 0.0
+    n_sectors, n_pad = peak.shape
+    n_rings = out.shape[1]
+    informative = ring_params[0]
+    valid = ring_params[1]
+    face_heard = ring_params[2]
+    own = work[0]           # Λ̃
+    ev = work[1]            # e^{v − R_i}, v = ω + max(Λ̃, 0)
+    odds = work[2]          # o = p / (1 − p)
+    omega = work[3]         # ω = ln o
+    front = ev              # (first) the largest Λ of the rings up to n_front nearer
+    for s in range(n_sectors):
+        lam = own[s]
+        for n in range(n_pad):
+            lam[n] = peak[s, n] - log_q + log_f32(np.float32(total[s, n]))
+        face = work[2, s]       # Λ where a face may be heard, −1e30 where not (blanked)
+        for n in range(n_pad):
+            face[n] = lam[n] * face_heard[n] + (face_heard[n] - 1.0) * 1e30
+        near = front[s]
+        for n in range(n_pad):
+            near[n] = -1e30
+        for j in range(1, min(n_front, n_pad - 1) + 1):
+            for n in range(j, n_pad):
+                near[n] = max(near[n], face[n - j])
+        for n in range(n_pad):
+            body = log_body[s, n] + min(max(near[n], -1e4), 0.0)
+            face_term = log_face[s, n] + lam[n]
+            soft = log_f32(np.float32(1.0) + exp_nonpositive_f32(
+                np.float32(-abs(face_term - body))))
+            lam[n] = max(face_term, body) + soft
+    prior_odds = math.exp(log_prior_odds)
+    for s in range(n_sectors):
+        for n in range(n_pad):
+            odds[s, n] = 0.0
+            omega[s, n] = log_prior_odds
+    for s in range(n_mapped):
+        src = belief[s]
+        dst_o = odds[s]
+        dst_w = omega[s]
+        for n in range(n_rings):
+            p = min(max(src[n], 1e-30), 1.0 - 1e-12)
+            o = p / (1.0 - p)
+            dst_o[n] = o
+            dst_w[n] = log_f32(np.float32(o))
+    for s in range(n_mapped, n_sectors):
+        for n in range(n_rings):
+            odds[s, n] = prior_odds
+
+    # Per ring i (at index i + 1; absent rings at both ends and the padding explain
+    # nothing): R = max_s v, E = Σ_s e^{v − R}, Σ_s o.
+    top = rings[0]
+    sums = rings[1]
+    osum = rings[2]
+    top[0] = -1e30
+    sums[0] = 0.0
+    osum[0] = 0.0
+    for n in range(n_pad + 1, n_pad + 2):
+        top[n] = -1e30
+        sums[n] = 0.0
+        osum[n] = 0.0
     for n in range(n_pad):
-        ring_max[n + 1] = max(peak[0, n], 0.0)
-        ring_sum[n + 1] = 0.0
+        top[n + 1] = omega[0, n] + max(own[0, n], 0.0)
+        sums[n + 1] = 0.0
+        osum[n + 1] = 0.0
     for s in range(1, n_sectors):
         for n in range(n_pad):
-            ring_max[n + 1] = max(ring_max[n + 1], peak[s, n])
-    for n in range(n_pad):
-        floor[n] = exp_nonpositive_f32(np.float32(-ring_max[n + 1]))
+            top[n + 1] = max(top[n + 1], omega[s, n] + max(own[s, n], 0.0))
     for s in range(n_sectors):
         for n in range(n_pad):
-            rel = np.float32(peak[s, n] - log_q - ring_max[n + 1])      # ≤ 0: R ≥ peak
-            e = max(total[s, n] * exp_nonpositive_f32(rel), floor[n])
-            scaled[s, n] = e
-            ring_sum[n + 1] += e * valid[n]
+            e = exp_nonpositive_f32(np.float32(omega[s, n] + max(own[s, n], 0.0) - top[n + 1]))
+            ev[s, n] = e * valid[n]
+            sums[n + 1] += e * valid[n]
+            osum[n + 1] += odds[s, n] * valid[n]
+    for n in range(n_pad):
+        top[n + 1] = top[n + 1] * valid[n] + (valid[n] - 1.0) * 1e30
 
-    # others = Σ_{k≠c} e^{P_k − M} − (|W| − 1)·e^{−M} over the window's shift M, and
-    # LLR = Λ − ln(1 + π e^M·others) = peak − a + ln(total / max(b + c·others, b)), with
-    # a, b, c per ring chosen so that nothing overflows float32.
-    a = rings[3]
-    b = rings[4]
-    b_window = rings[5]
-    c_here = rings[6]
-    n_window_others = ring_params[0]
-    informative = ring_params[1]
-    pi = math.exp(log_pi)
+    # Per ring: the window's largest M, the neighbouring rings' part of Σ e^{v − M},
+    # the factor of the ring's own, and the neighbouring rings' odds.
+    shift = rings[3]
+    beside = rings[4]
+    here = rings[5]
+    obeside = rings[6]
     for n in range(n_rings):
-        shift = max(max(ring_max[n], ring_max[n + 1]), ring_max[n + 2])
-        e_minus = exp_nonpositive_f32(np.float32(-shift))
-        big = shift > _BIG_SHIFT
-        a[n] = log_q + (shift + log_pi if big else 0.0)
-        b_ring = e_minus / pi if big else 1.0
-        b[n] = b_ring
-        c = 1.0 if big else pi / e_minus
-        here = exp_nonpositive_f32(np.float32(ring_max[n + 1] - shift))
-        c_here[n] = c * here
-        window = (ring_sum[n] * exp_nonpositive_f32(np.float32(ring_max[n] - shift))
-                  + ring_sum[n + 1] * here
-                  + ring_sum[n + 2] * exp_nonpositive_f32(np.float32(ring_max[n + 2] - shift)))
-        b_window[n] = b_ring + c * (window - n_window_others[n] * e_minus)
-    for s in range(n_sectors):
+        m = max(max(top[n], top[n + 1]), top[n + 2])
+        shift[n] = m
+        beside[n] = (sums[n] * exp_nonpositive_f32(np.float32(top[n] - m))
+                     + sums[n + 2] * exp_nonpositive_f32(np.float32(top[n + 2] - m)))
+        here[n] = exp_nonpositive_f32(np.float32(top[n + 1] - m))
+        obeside[n] = osum[n] + osum[n + 2]
+    same = rings[7]
+    for s in range(n_mapped):
         for n in range(n_rings):
-            denom = max(b_window[n] - c_here[n] * scaled[s, n], b[n])
-            value = (peak[s, n] - a[n]) + log_f32(np.float32(total[s, n] / denom))
+            same[n] = 0.0
+            out[s, n] = 0.0               # (here: the ring's other odds)
+        for k in range(n_sectors):
+            if k != s:
+                e_k = ev[k]
+                o_k = odds[k]
+                dst = out[s]
+                for n in range(n_rings):
+                    same[n] += e_k[n]
+                    dst[n] += o_k[n]
+        for n in range(n_rings):
+            lt = own[s, n]
+            terms = beside[n] + same[n] * here[n]
+            log_x = shift[n] + log_f32(np.float32(max(terms, 1e-37)))
+            o_all = obeside[n] + out[s, n]
+            t = max(max(lt, log_x), 0.0)
+            e_l = exp_nonpositive_f32(np.float32(lt - t))
+            e_x = exp_nonpositive_f32(np.float32(log_x - t))
+            e_0 = exp_nonpositive_f32(np.float32(-t))
+            num = max(e_l * (1.0 + o_all), e_l + e_x)
+            explained = log_f32(np.float32(num / (e_0 + e_x)))
+            value = explained if lt >= 0.0 else lt
             out[s, n] = min(max(value, -limit), limit) * informative[n]
 
 
@@ -347,10 +413,14 @@ class LLRLayout(NamedTuple):
     const_ref: np.ndarray       # fused layout only: each cell's largest const
     gather: np.ndarray          # where each tap is read in the padded intensity rows
     inv_background: np.ndarray  # 1/B per beam and bin, flattened
-    ring_params: np.ndarray     # (3, n_pad): window's other cells, informative, valid
+    ring_params: np.ndarray     # (3, n_pad): informative, valid, face heard
+    log_face: np.ndarray        # (n_sectors, n_pad) ln(1 − η)
+    log_body: np.ndarray        # (n_sectors, n_pad) ln η
     n_points: int               # bearing points per sector (P)
+    n_mapped: int               # the grid's sectors (the guards follow)
+    n_front: int                # rings an obstacle's face may lie nearer than its body
     log_q: float                # ln(quadrature size)
-    log_pi: float               # ln(grid prior)
+    log_prior_odds: float       # ln(π / (1 − π)): the guards' odds
     limit: float                # the LLR clamp, nats
     row_width: int              # length of a beam's padded intensity row
     margin: int                 # leading zeros of a row (taps before bin 0)
@@ -373,16 +443,17 @@ class LLRScratch(NamedTuple):
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def llr_into(out, intensity, layout, scratch):
+def llr_into(out, intensity, belief, layout, scratch):
     """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
 
     ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
+    ``belief`` (n_sectors, n_rings) the predicted belief it is explained against;
     ``out`` receives the LLR, shape (n_sectors, n_rings), nats; ``layout``
     from :func:`prepare_llr`, ``scratch`` from :func:`new_llr_scratch`.  The
     call allocates nothing.
     """
-    (g, const, g32, const32, const_ref, gather, inv_background, ring_params, n_p, log_q,
-     log_pi, limit, row_width, margin, fused) = layout
+    (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
+     n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused) = layout
     x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings = scratch
     n_beams, n_bins = intensity.shape
     for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
@@ -438,7 +509,8 @@ def llr_into(out, intensity, layout, scratch):
                 for n in range(n_pad):
                     taps[u, t, n] = x[gather[u, t, n]]
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
-    _explain_away(cells[0], cells[1], cells[2], rings, ring_params, out, log_q, log_pi, limit)
+    _explain_away(cells[0], cells[1], belief, cells[2:], rings, log_face, log_body, ring_params,
+                  n_mapped, n_front, log_q, log_prior_odds, limit, out)
 
 
 def prepare_llr(model, limit: float, *, fused: bool | None = None
@@ -472,9 +544,13 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
     lanes = _EXACT_BLOCK if fused else _LANES
     n_pad = -(-n_rings // lanes) * lanes
     ring_params = np.zeros((3, n_pad))
-    ring_params[0, :n_rings] = model.n_window_others
-    ring_params[1, :n_rings] = model.informative
-    ring_params[2, :n_rings] = 1.0
+    ring_params[0, :n_rings] = model.informative
+    ring_params[1, :n_rings] = 1.0
+    ring_params[2, :n_rings] = model.face_heard
+    log_face = np.zeros((n_sectors, n_pad))
+    log_face[:, :n_rings] = model.log_face
+    log_body = np.full((n_sectors, n_pad), -80.0)
+    log_body[:, :n_rings] = model.log_body
     if fused:
         m = n_taps // n_beams - 1                                # bins per pulse, straddled
         margin = max(0, -int(first.min()))
@@ -545,10 +621,11 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         loudest = np.zeros(1, dtype=np.float32)
         loud = np.zeros(1, dtype=np.intp)
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
-                         np.zeros((3, n_sectors, n_pad)), np.zeros((7, n_pad + 2)))
+                         np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,
                        np.ascontiguousarray(model.inv_background, dtype=float).ravel(),
-                       ring_params, int(n_p), float(model.log_q), float(model.log_pi),
+                       ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
+                       int(model.n_front), float(model.log_q), float(model.log_prior_odds),
                        float(limit), int(row_width), int(margin), bool(fused))
     return layout, scratch
 

@@ -1,48 +1,47 @@
-"""Measurement model: the evidence one ping gives about every cell (paper §II-B).
+r"""Measurement model: the evidence one ping gives about every cell (paper §II-B).
 
 For cell c the two hypotheses are
 
 * H0 — no obstacle in c: every bin of every beam holds background only
   (reverberation + noise), with exponentially distributed intensity of mean
   B_{b,k} (the same speckle statistics the simulator uses);
-* H1 — a point obstacle of the assumed target strength TS at an unknown
-  position, uniform over the cell: its mean echo E_{b,k}(R, φ) enters the bins
-  its pulse overlaps, in every beam b through that beam's two-way pattern at
-  the obstacle's bearing φ, so a side-sector obstacle also raises the centre
-  beam's return through its pattern skirt.  With a Rayleigh (Swerling I) echo
-  the intensity of bin k in beam b is exponential with mean B + E.
+* H1 — part of an obstacle covers c.  With probability 1 − η(c) its facing
+  surface — what echoes — is in c: a scatterer of the assumed target
+  strength TS at an unknown position, uniform over the cell, whose mean echo
+  E_{b,k}(R, φ) enters the bins its pulse overlaps in every beam b through
+  that beam's two-way pattern at its bearing φ (Rayleigh, Swerling I: bin
+  intensity exponential with mean B + E).  With probability η(c) c holds the
+  obstacle's body behind a facing surface that lies in a nearer cell, and
+  c's bins show what they would show were c empty.
 
-Writing x = z/B for the normalised received intensity and s = E/B for the
-SNR a hypothetical obstacle would give, the log-likelihood ratio of one
-position is
+Writing x = z/B and s = E/B, the log-likelihood ratio of one position is
 
-.. math::  \\ell(R, φ) = \\sum_{b,k} \\Big[ \\frac{s_{b,k}}{1 + s_{b,k}}\\,x_{b,k}
-           - \\ln(1 + s_{b,k}) \\Big]
+.. math::  \ell(R, φ) = \sum_{b,k} \Big[ \frac{s_{b,k}}{1 + s_{b,k}}\,x_{b,k}
+           - \ln(1 + s_{b,k}) \Big],
 
-and the unknown position is integrated out by averaging the likelihood ratio
-(not its log) over a quadrature of positions in the cell:
+the unknown position is integrated out over a quadrature of the cell,
+Λ_c = ln (1/Q) Σ_q e^{ℓ_q}, and the body term gives
 
-.. math::  \\Lambda_c = \\ln \\frac{1}{Q} \\sum_q e^{\\ell_q}.
+.. math::  \tilde Λ_c = \ln\big[(1 − η_c)\,e^{Λ_c} + η_c\big] \;\ge\; \ln η_c :
 
-Bins the hypothetical echo does not reach contribute the same under both
-hypotheses and drop out.
+no ping, however faded, is stronger evidence against an obstacle than ln η.
 
-**Explaining away.** The plain independent-cell approximation (Elfes 1989)
-compares "obstacle in c" with "only background", so a loud echo in the port
-beam makes *every* cell whose hypothetical echo reaches the port beam at all —
-the centre sector through the port beam's skirt, the neighbouring rings
-through the straddled bin — look occupied: an exponential background makes a
-35 dB echo astronomically unlikely under H0.  fewbeam therefore widens H0 for
-cell c to "c is empty; the ping is background, or the echo of one obstacle in
-a neighbour k whose echo shares bins with c's" (all sectors of rings i−1, i,
-i+1), each neighbour with the grid prior π.  Only neighbours with positive
-evidence can explain a ping, so
+**Explaining away by the current belief.**  Under H0 the ping may still hold
+the echo of one obstacle in a neighbouring cell k whose echo shares bins with
+c's (all sectors of rings i−1, i, i+1, and the guard sectors outside the fan),
+each with the odds o_k = p_k/(1 − p_k) of the vehicle's *predicted* belief
+(the guard sectors, never mapped, with the prior's odds).  Under H1 the same
+neighbour may be present as well, and two echoes in shared bins are at least as
+likely as the louder alone.  With L = e^{Λ̃}, L_k⁺ = max(L_k, 1),
+X_c = Σ_k o_k L_k⁺ and O_c = Σ_k o_k:
 
-.. math::  \\mathrm{LLR}_c = \\Lambda_c
-           - \\ln\\Big[1 + π \\sum_{k ≠ c} \\big(e^{Λ_k} - 1\\big)_+\\Big]
+.. math::  \mathrm{LLR}_c = \begin{cases}
+           \ln \max\big(L_c (1 + O_c),\; L_c + X_c\big) - \ln(1 + X_c) & Λ̃_c \ge 0 \\
+           Λ̃_c & Λ̃_c < 0 \end{cases}
 
-which is exactly Λ_c when no neighbour has positive evidence, and strongly
-negative for a cell whose neighbour explains the ping much better.  Everything is evaluated
+so positive evidence that a believed neighbour explains better is discounted
+towards zero — never below it — and a neighbour that the belief has cleared
+explains nothing.  docs/model.md §4.2 derives it.  Everything is evaluated
 with the vehicle's *estimated* environment and assumed TS; only the received
 levels come from the (true) simulation.
 """
@@ -65,8 +64,39 @@ RANGE_POINTS = 2
 """Quadrature points along a ring for the unknown range within the cell."""
 
 LLR_LIMIT = 50.0
-"""Largest |log-likelihood ratio| one ping may contribute to one cell: a single
-ping cannot be certain, and extreme levels must not overflow."""
+"""Numerical bound on |LLR| of one ping in one cell, nats: beyond the log-odds
+limit (23), so it changes no belief; it keeps extreme levels from overflowing.
+The model bounds negative evidence itself (ln η ≥ −3 on the default grids)."""
+
+GUARD_SPAN_DEG = 40.0
+"""Azimuth span of the guard sector on each side of the fan, degrees.
+
+Obstacles beyond the fan's edges are heard through the outer beams' pattern
+skirts and side lobes.  A guard sector on each side, never mapped, lets such
+an echo be explained by an obstacle outside rather than put inside
+(docs/model.md §4.2): 40° is where every preset beam's two-way pattern is at
+least 35 dB below its peak, so that an obstacle farther out is not heard above
+the background at the ranges that matter."""
+
+DEFAULT_OBSTACLE_RADIUS_M = 2.0
+"""Obstacle radius the measurement model assumes (the body probability η)."""
+
+
+def body_probability(ranges_m, sector_width_rad, cell_length_m, obstacle_radius_m):
+    """η: P(a cell covered by an obstacle holds none of its echoing face), per cell.
+
+    A disc of radius a covers a cell of depth l and width w = R·Δθ when its
+    centre lies in their Minkowski sum, of area l·w + 2a(l + w) + πa²; the cell
+    holds part of the disc's facing half-circle (length πa, every orientation
+    alike) when the centre lies within the Minkowski sum of that curve and
+    the cell, of area l·w + πa·(2/π)(l + w) = l·w + 2a(l + w).  The rest, πa²,
+    is where the disc covers the cell with its body only.
+    """
+    a = float(obstacle_radius_m)
+    w = np.asarray(ranges_m, dtype=float)[None, :] * np.asarray(sector_width_rad)[:, None]
+    lw = cell_length_m * w
+    body = math.pi * a * a
+    return body / (lw + 2.0 * a * (cell_length_m + w) + body)
 
 
 class MeasurementModel:
@@ -79,43 +109,75 @@ class MeasurementModel:
         vehicle's *estimated* environment (its background is the vehicle's
         expectation of reverberation + noise).
     target_strength_db : the target strength the vehicle assumes for obstacles, dB.
+    obstacle_radius_m : the obstacle radius the vehicle assumes (body probability η).
+    guard_span_deg : azimuth span of the guard sector beyond each edge of the fan
+        (:data:`GUARD_SPAN_DEG`; 0: no guards).
     bearing_points, range_points : quadrature sizes (see module constants).
 
+    The model's sectors are the grid's, then the starboard and the port guard.
     All the geometry — which bins each hypothetical echo enters, with which
-    SNR, in which beam — is precomputed here; :meth:`log_likelihood_ratio`
-    costs a gather, a product and a log-sum-exp per ping.
+    SNR, in which beam — is precomputed here; a ping costs a gather, a product,
+    a log-sum-exp and the explaining away.
 
     Attributes
     ----------
     g : (S·P·U, B·T, N) weights s/(1 + s) of every quadrature point (sector ×
-        bearing point × range point), tap (beam × bin of the pulse) and ring.
+        bearing point × range point), tap (beam × bin of the pulse) and ring;
+        S counts the guard sectors.
     const : (S, P·U, N) −Σ ln(1 + s) of every quadrature point.
     gather : (U, B·T, N) index of each tap in the flattened (B, K) intensity.
     first_bin : (N, U) first bin each range point's pulse enters (unclipped).
     inv_background : (B, K) 1 / mean background intensity, 1/µPa².
     quadrature_shape : (S, P, U) sectors, bearing points, range points.
-    log_q, log_pi : ln of the quadrature size and of the grid prior.
-    n_window_others : (N,) cells of the explaining-away window other than the cell.
+    n_mapped : the grid's sectors (the first ``n_mapped`` of S).
+    log_q : ln of the quadrature size.
+    log_prior_odds : ln(π / (1 − π)), the guards' odds.
+    log_body, log_face : (S, N) ln η and ln(1 − η).
+    n_front : rings within the obstacle's depth 2a: where its face may lie nearer than a
+        cell its body covers.
     informative : (N,) rings a ping can say anything about (bool).
+    face_heard : (N,) rings whose every range point a ping hears (bool): nearer than
+        these, at the blanking range, a face is never a candidate for a body behind it.
     """
 
     def __init__(self, grid: PolarGrid, estimate: PingSimulator, *, target_strength_db: float,
+                 obstacle_radius_m: float = DEFAULT_OBSTACLE_RADIUS_M,
+                 guard_span_deg: float = GUARD_SPAN_DEG,
                  bearing_points: int = BEARING_POINTS, range_points: int = RANGE_POINTS):
         check_range("target_strength_db", target_strength_db, -80.0, 40.0, unit=" dB")
+        check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
+        check_range("guard_span_deg", guard_span_deg, 0.0, 90.0, unit="°")
         check_range("bearing_points", bearing_points, 1, 64)
         check_range("range_points", range_points, 1, 64)
         self.grid = grid
         self.estimate = estimate
         self.target_strength_db = float(target_strength_db)
+        self.obstacle_radius_m = float(obstacle_radius_m)
         sim = estimate
-        n_sectors, n_rings = grid.shape
+        n_mapped, n_rings = grid.shape
         n_beams, n_bins = sim.background.shape
         m = sim.sonar.samples_per_resolution
 
-        # Quadrature positions: bearings (S, P) and ranges (N, U), midpoints.
-        frac_p = (np.arange(bearing_points) + 0.5) / bearing_points
-        lo, hi = grid.sector_edges_rad[:, 0], grid.sector_edges_rad[:, 1]
-        bearing = lo[:, None] + (hi - lo)[:, None] * frac_p[None, :]
+        # Sectors: the grid's, then a guard beyond each edge of the fan.
+        edges = grid.sector_edges_rad
+        span = math.radians(guard_span_deg)
+        if span > 0.0:
+            low, high = float(edges[:, 0].min()), float(edges[:, 1].max())
+            guards = np.array([[max(low - span, -math.pi), low],
+                               [high, min(high + span, math.pi)]])
+            edges = np.vstack([edges, guards])
+        n_sectors = edges.shape[0]
+        self.n_mapped = n_mapped
+
+        # Quadrature bearings (S, P, U): midpoints of P sub-sectors, the same for each range
+        # point; a guard's P·U points interleave P·U distinct bearings across its span.
+        lo, hi = edges[:, 0], edges[:, 1]
+        frac = np.empty((n_sectors, bearing_points, range_points))
+        frac[:n_mapped] = ((np.arange(bearing_points) + 0.5) / bearing_points)[None, :, None]
+        frac[n_mapped:] = ((range_points * np.arange(bearing_points)[:, None]
+                            + np.arange(range_points)[None, :] + 0.5)
+                           / (bearing_points * range_points))[None]
+        bearing = lo[:, None, None] + (hi - lo)[:, None, None] * frac
         frac_u = (np.arange(range_points) + 0.5) / range_points
         r_lo = grid.ring_edges_m[:-1]
         ranges = r_lo[:, None] + grid.cell_length_m * frac_u[None, :]          # (N, U)
@@ -137,13 +199,13 @@ class MeasurementModel:
         bins = np.clip(bins, 0, n_bins - 1)                               # (N, U, T)
         self.first_bin = first                            # (N, U), unclipped: may be < 0 or ≥ K
 
-        # Pattern gain of every beam at every quadrature bearing: (S, P, B).
+        # Pattern gain of every beam at every quadrature bearing: (S, P, U, B).
         gain = np.stack([beam.intensity(bearing, 0.0) for beam in sim.sonar.beams], axis=-1)
         background = np.asarray(sim.background)                                  # (B, K)
         bg = background[:, bins]                                          # (B, N, U, T)
         # SNR of each hypothetical position in each beam and bin: (S, P, B, N, U, T)
-        snr = (gain[:, :, :, None, None, None] * (e0[:, :, None] * weight)[None, None, None]
-               / bg[None, None])
+        snr = (gain.transpose(0, 1, 3, 2)[:, :, :, None, :, None]
+               * (e0[:, :, None] * weight)[None, None, None] / bg[None, None])
         # ℓ = Σ_{b,t} g·x − Σ_{b,t} ln(1+s), with g = s/(1+s)
         g = snr / (1.0 + snr)
         const = -np.log1p(snr).sum(axis=(2, 5))                                 # (S, P, N, U)
@@ -162,10 +224,15 @@ class MeasurementModel:
         self.quadrature_shape = (n_sectors, bearing_points, range_points)
         self.log_q = math.log(bearing_points * range_points)
         self.informative = np.any(weight > 0.0, axis=(1, 2))                    # rings with data
-        n_window = np.full(n_rings, 3 * n_sectors)
-        n_window[[0, -1]] = 2 * n_sectors      # the first and last ring have one neighbour
-        self.n_window_others = (n_window - 1).astype(float)
-        self.log_pi = math.log(grid.prior)
+        # rings every range point of which is heard: where an obstacle's face can be ruled out
+        self.face_heard = np.all(np.any(weight > 0.0, axis=2), axis=1)
+        self.log_prior_odds = math.log(grid.prior / (1.0 - grid.prior))
+        centre = 0.5 * (grid.ring_edges_m[:-1] + grid.ring_edges_m[1:])
+        eta = body_probability(centre, hi - lo, grid.cell_length_m, self.obstacle_radius_m)
+        eta = np.clip(eta, 1e-12, 1.0 - 1e-12)
+        self.log_body = np.log(eta)
+        self.log_face = np.log1p(-eta)
+        self.n_front = max(1, math.ceil(2.0 * self.obstacle_radius_m / grid.cell_length_m))
         self._layout = None                   # the compiled kernel's layout, on first use
 
     def layout(self) -> tuple[LLRLayout, LLRScratch]:
@@ -179,15 +246,25 @@ class MeasurementModel:
         layout, scratch = self._layout
         return layout, new_llr_scratch(scratch)
 
-    def log_likelihood_ratio(self, level_db: np.ndarray) -> np.ndarray:
+    def _belief(self, belief) -> np.ndarray:
+        if belief is None:
+            return self.grid.initial_belief()
+        belief = np.ascontiguousarray(belief, dtype=float)
+        if belief.shape != self.grid.shape:
+            raise ValueError(f"belief shape {belief.shape} does not match the grid's "
+                             f"{self.grid.shape}")
+        return belief
+
+    def log_likelihood_ratio(self, level_db: np.ndarray, belief=None) -> np.ndarray:
         """LLR = ln p(z | occupied) − ln p(z | empty) for every cell, shape grid.shape.
 
         ``level_db`` is one ping's received levels, shape (n_beams, n_bins),
-        dB re 1 µPa; values must be finite (±200 dB is fine).
+        dB re 1 µPa; values must be finite (±200 dB is fine).  ``belief`` is the
+        predicted belief the ping is explained against (default: the prior).
         """
-        return self.llr_from_intensity(10.0 ** (0.1 * np.asarray(level_db, dtype=float)))
+        return self.llr_from_intensity(10.0 ** (0.1 * np.asarray(level_db, dtype=float)), belief)
 
-    def llr_from_intensity(self, intensity: np.ndarray) -> np.ndarray:
+    def llr_from_intensity(self, intensity: np.ndarray, belief=None) -> np.ndarray:
         """As :meth:`log_likelihood_ratio`, from linear intensity (µPa²) — no dB round trip.
 
         The compiled kernel of the onboard step (:mod:`fewbeam.mapping.llr`).
@@ -196,11 +273,12 @@ class MeasurementModel:
             raise ValueError(f"ping shape {intensity.shape} does not match the sonar's "
                              f"{self.inv_background.shape} (beams, bins)")
         out = np.empty(self.grid.shape)
-        llr_into(out, np.ascontiguousarray(intensity, dtype=float), *self.layout())
+        llr_into(out, np.ascontiguousarray(intensity, dtype=float), self._belief(belief),
+                 *self.layout())
         return out
 
-    def llr_reference(self, intensity: np.ndarray) -> np.ndarray:
-        """Test oracle: :meth:`llr_from_intensity` in NumPy, in float64 but for the exponentials."""
+    def own_evidence(self, intensity: np.ndarray) -> np.ndarray:
+        """Λ̃ of every sector (guards last) and ring, before explaining away (NumPy)."""
         x = (intensity * self.inv_background).ravel()
         n_sectors, n_p, n_u = self.quadrature_shape
         taps = x[self.gather]                                                   # (U, B·T, N)
@@ -208,34 +286,53 @@ class MeasurementModel:
         ell = np.einsum("kutn,utn->kun", g, taps)                               # (S·P, U, N)
         ell = ell.reshape(n_sectors, n_p * n_u, -1) + self.const
         peak = ell.max(axis=1)
-        # exponentials of non-positive numbers: float32 is exact enough and twice as fast
-        rel = (ell - peak[:, None, :]).astype(np.float32)
-        np.exp(rel, out=rel)
-        own = peak + np.log(rel.sum(axis=1, dtype=np.float64)) - self.log_q     # Λ (S, N)
-        llr = self._explain_away(own)
-        np.minimum(llr, LLR_LIMIT, out=llr)          # (np.clip costs several times more)
+        own = peak + np.log(np.exp(ell - peak[:, None, :]).sum(axis=1)) - self.log_q  # Λ
+        near = np.full(own.shape, -np.inf)          # the largest Λ of the n_front nearer rings
+        face = np.where(self.face_heard, own, -np.inf)         # (where a face may be heard)
+        for j in range(1, min(self.n_front, own.shape[1] - 1) + 1):
+            near[:, j:] = np.maximum(near[:, j:], face[:, :-j])
+        return np.logaddexp(self.log_face + own, self.log_body + np.minimum(near, 0.0))
+
+    def llr_reference(self, intensity: np.ndarray, belief=None) -> np.ndarray:
+        """Test oracle: :meth:`llr_from_intensity` in NumPy and float64."""
+        own = self.own_evidence(intensity)
+        llr = self._explain_away(own, self._belief(belief))
+        np.minimum(llr, LLR_LIMIT, out=llr)
         np.maximum(llr, -LLR_LIMIT, out=llr)
         llr *= self.informative                 # no data, no evidence
         return llr
 
-    def _explain_away(self, own: np.ndarray) -> np.ndarray:
-        """Competition of the cells of rings i−1..i+1 (all sectors) for each cell's evidence.
+    def _explain_away(self, own: np.ndarray, belief: np.ndarray) -> np.ndarray:
+        """LLR of the grid's cells from Λ̃ of all sectors and the predicted belief (NumPy).
 
-        Computes ln[1 + π Σ_{k≠c} (e^{Λ_k} − 1)_+] per cell with a per-ring
-        shift M_i = max of the window, so that huge Λ stay exact.
+        Window of cell (s, i): every sector of rings i−1, i, i+1 but the cell itself.
         """
-        positive = np.maximum(own, 0.0)                                    # (S, N)
-        ring_max = positive.max(axis=0)
-        shift = ring_max.copy()
-        np.maximum(shift[1:], ring_max[:-1], out=shift[1:])
-        np.maximum(shift[:-1], ring_max[1:], out=shift[:-1])
-        here = np.exp((positive - shift).astype(np.float32))              # ring i, shift M_i
-        window = here.sum(axis=0, dtype=np.float64)
-        window[1:] += np.exp((positive[:, :-1] - shift[1:]).astype(np.float32)).sum(axis=0)
-        window[:-1] += np.exp((positive[:, 1:] - shift[:-1]).astype(np.float32)).sum(axis=0)
-        # Σ_{k≠c} e^{P_k − M} − (|W| − 1)·e^{−M}: the "−1" of each neighbour (edges: the
-        # missing ring counts as P = 0, i.e. it explains nothing and adds nothing)
-        others = window - here - self.n_window_others * np.exp(-shift)
-        np.maximum(others, 1e-300, out=others)
-        log_others = np.log(others) + shift + self.log_pi
-        return own - np.logaddexp(0.0, log_others)
+        n_sectors, n_rings = own.shape
+        p = np.clip(belief, 1e-300, 1.0 - 1e-16)
+        omega = np.full(own.shape, self.log_prior_odds)
+        omega[:self.n_mapped] = np.log(p) - np.log1p(-p)
+        v = omega + np.maximum(own, 0.0)
+        pad = np.full((n_sectors, 1), -np.inf)
+        window_v = np.stack([np.hstack([pad, v[:, :-1]]), v, np.hstack([v[:, 1:], pad])])
+        window_o = np.stack([np.hstack([pad, omega[:, :-1]]), omega,
+                             np.hstack([omega[:, 1:], pad])])                   # (3, S, N)
+        log_x = np.empty(own.shape)
+        log_o = np.empty(own.shape)
+        for s in range(n_sectors):
+            keep = np.ones((3, n_sectors, 1), dtype=bool)
+            keep[1, s] = False
+            log_x[s] = _logsumexp(np.where(keep, window_v, -np.inf).reshape(-1, n_rings))
+            log_o[s] = _logsumexp(np.where(keep, window_o, -np.inf).reshape(-1, n_rings))
+        lt = own
+        explained = (np.maximum(lt + np.logaddexp(0.0, log_o), np.logaddexp(lt, log_x))
+                     - np.logaddexp(0.0, log_x))
+        llr = np.where(lt < 0.0, lt, explained)
+        return llr[:self.n_mapped]
+
+
+def _logsumexp(a: np.ndarray) -> np.ndarray:
+    """ln Σ e^a over axis 0, −inf where every term is −inf."""
+    top = a.max(axis=0)
+    safe = np.where(np.isfinite(top), top, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.log(np.exp(a - safe).sum(axis=0)) + safe
