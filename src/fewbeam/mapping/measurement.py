@@ -74,9 +74,10 @@ GUARD_SPAN_DEG = 40.0
 Obstacles beyond the fan's edges are heard through the outer beams' pattern
 skirts and side lobes.  A guard sector on each side, never mapped, lets such
 an echo be explained by an obstacle outside rather than put inside
-(docs/model.md §4.2): 40° is where every preset beam's two-way pattern is at
-least 35 dB below its peak, so that an obstacle farther out is not heard above
-the background at the ranges that matter."""
+(docs/model.md §4.2).  40° beyond the edge every preset beam's two-way
+pattern is at least 40 dB below its peak (measured: 40.8 dB for ``three``,
+47.7 for ``three-fan``, 69.8 for ``single``), so that an obstacle farther out
+is not heard above the background at the ranges that matter."""
 
 DEFAULT_OBSTACLE_RADIUS_M = 2.0
 """Obstacle radius the measurement model assumes (the body probability η)."""
