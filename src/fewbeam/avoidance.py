@@ -235,7 +235,8 @@ class TrajectoryOccupancy:
     Attributes
     ----------
     q : (n_sectors, n_rings) probabilities.
-    outside_area_m2 : expected swept area that lies in no cell, m².
+    outside_area_m2 : expected area in which an obstacle's centre would hit the path
+        where the path lies in no cell (disc + obstacle radius either side), m².
     """
 
     q: np.ndarray

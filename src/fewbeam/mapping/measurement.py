@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.special import logsumexp
 
 from .._validate import check_range
 from ..sonar import PingSimulator
@@ -66,7 +67,8 @@ RANGE_POINTS = 2
 LLR_LIMIT = 50.0
 """Numerical bound on |LLR| of one ping in one cell, nats: beyond the log-odds
 limit (23), so it changes no belief; it keeps extreme levels from overflowing.
-The model bounds negative evidence itself (ln η ≥ −3 on the default grids)."""
+Behind a face heard in a nearer ring the model bounds negative evidence itself
+(at ln η ≥ −3.3 on the default grids); in open water a quiet ping may reach it."""
 
 GUARD_SPAN_DEG = 40.0
 """Azimuth span of the guard sector on each side of the fan, degrees.
@@ -322,18 +324,11 @@ class MeasurementModel:
         for s in range(n_sectors):
             keep = np.ones((3, n_sectors, 1), dtype=bool)
             keep[1, s] = False
-            log_x[s] = _logsumexp(np.where(keep, window_v, -np.inf).reshape(-1, n_rings))
-            log_o[s] = _logsumexp(np.where(keep, window_o, -np.inf).reshape(-1, n_rings))
+            log_x[s] = logsumexp(np.where(keep, window_v, -np.inf).reshape(-1, n_rings), axis=0)
+            log_o[s] = logsumexp(np.where(keep, window_o, -np.inf).reshape(-1, n_rings), axis=0)
         lt = own
         explained = (np.maximum(lt + np.logaddexp(0.0, log_o), np.logaddexp(lt, log_x))
                      - np.logaddexp(0.0, log_x))
         llr = np.where(lt < 0.0, lt, explained)
         return llr[:self.n_mapped]
 
-
-def _logsumexp(a: np.ndarray) -> np.ndarray:
-    """ln Σ e^a over axis 0, −inf where every term is −inf."""
-    top = a.max(axis=0)
-    safe = np.where(np.isfinite(top), top, 0.0)
-    with np.errstate(divide="ignore"):
-        return np.log(np.exp(a - safe).sum(axis=0)) + safe
