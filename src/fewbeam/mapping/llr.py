@@ -39,8 +39,9 @@ from ..jit import FASTMATH, exp_f32, exp_nonpositive_f32, inline, jit, log_f32
 # * branch-free float32 ``exp`` and ``log`` (:func:`exp_f32`,
 #   :func:`exp_nonpositive_f32`, :func:`log_f32`) that the compiler inlines and
 #   vectorizes, where the library calls stay scalar;
-# * the explaining-away denominator and Λ's logarithm merged into one logarithm
-#   per cell, with per-ring factors;
+# * the explaining away from per-ring maxima and sums, each cell's own ring summed
+#   over the other sectors directly (no "window less self" cancellation), with
+#   float32 exponentials of non-positive arguments;
 # * LLVM vectorizes a loop only if the run-time checks that its arrays do not
 #   overlap stay within budget (numba cannot mark arrays ``noalias``); the
 #   fused pass reads 68 rows, so the budget is raised (:data:`ALIAS_CHECKS`), and
@@ -269,7 +270,7 @@ def _cells_blocked(g, const, taps, ell, rel, peak, total, n_p):
                 total[s, n] += rel[s, q, n]
 
 
-@inline
+@jit(fastmath=FASTMATH, error_model="numpy")
 def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_params, n_mapped,
                   n_front, log_q, log_prior_odds, limit, out):
     """LLR of the mapped cells into ``out``, clamped and masked, from the cell stage.
@@ -286,6 +287,10 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
     nats below its window's largest counts as e^−80 of it: that only lowers
     LLRs that remain above 77 − ln(1 + O) + … ≥ 54 nats, which ``limit`` (≤ 50)
     maps to the same output.
+
+    Compiled on its own, not inlined into :func:`llr_into`: inlined, its loops
+    vectorised worse and the measurement update took twice as long (54 against
+    28 µs per three-beam ping, measured).
     """
     n_sectors, n_pad = peak.shape
     n_rings = out.shape[1]
@@ -299,8 +304,10 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
     front = ev              # (first) the largest Λ of the rings up to n_front nearer
     for s in range(n_sectors):
         lam = own[s]
+        top_s = peak[s]
+        tot_s = total[s]
         for n in range(n_pad):
-            lam[n] = peak[s, n] - log_q + log_f32(np.float32(total[s, n]))
+            lam[n] = top_s[n] - log_q + log_f32(np.float32(tot_s[n]))
         face = work[2, s]       # Λ where a face may be heard, −1e30 where not (blanked)
         for n in range(n_pad):
             face[n] = lam[n] * face_heard[n] + (face_heard[n] - 1.0) * 1e30
@@ -308,19 +315,25 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
         for n in range(n_pad):
             near[n] = -1e30
         for j in range(1, min(n_front, n_pad - 1) + 1):
-            for n in range(j, n_pad):
-                near[n] = max(near[n], face[n - j])
+            dst = near[j:]          # (slices: the compiler vectorises plain indices)
+            src = face[:n_pad - j]
+            for i in range(dst.size):
+                dst[i] = max(dst[i], src[i])
+        body_s = log_body[s]
+        face_s = log_face[s]
         for n in range(n_pad):
-            body = log_body[s, n] + min(max(near[n], -1e4), 0.0)
-            face_term = log_face[s, n] + lam[n]
+            body = body_s[n] + min(max(near[n], -1e4), 0.0)
+            face_term = face_s[n] + lam[n]
             soft = log_f32(np.float32(1.0) + exp_nonpositive_f32(
                 np.float32(-abs(face_term - body))))
             lam[n] = max(face_term, body) + soft
     prior_odds = math.exp(log_prior_odds)
     for s in range(n_sectors):
+        dst_o = odds[s]
+        dst_w = omega[s]
         for n in range(n_pad):
-            odds[s, n] = 0.0
-            omega[s, n] = log_prior_odds
+            dst_o[n] = 0.0
+            dst_w[n] = log_prior_odds
     for s in range(n_mapped):
         src = belief[s]
         dst_o = odds[s]
@@ -331,8 +344,9 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
             dst_o[n] = o
             dst_w[n] = log_f32(np.float32(o))
     for s in range(n_mapped, n_sectors):
+        dst_o = odds[s]
         for n in range(n_rings):
-            odds[s, n] = prior_odds
+            dst_o[n] = prior_odds
 
     # Per ring i (at index i + 1; absent rings at both ends and the padding explain
     # nothing): R = max_s v, E = Σ_s e^{v − R}, Σ_s o.
@@ -346,21 +360,32 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
         top[n] = -1e30
         sums[n] = 0.0
         osum[n] = 0.0
+    top_in = top[1:n_pad + 1]
+    sums_in = sums[1:n_pad + 1]
+    osum_in = osum[1:n_pad + 1]
+    lam = own[0]
+    w = omega[0]
     for n in range(n_pad):
-        top[n + 1] = omega[0, n] + max(own[0, n], 0.0)
-        sums[n + 1] = 0.0
-        osum[n + 1] = 0.0
+        top_in[n] = w[n] + max(lam[n], 0.0)
+        sums_in[n] = 0.0
+        osum_in[n] = 0.0
     for s in range(1, n_sectors):
+        lam = own[s]
+        w = omega[s]
         for n in range(n_pad):
-            top[n + 1] = max(top[n + 1], omega[s, n] + max(own[s, n], 0.0))
+            top_in[n] = max(top_in[n], w[n] + max(lam[n], 0.0))
     for s in range(n_sectors):
+        lam = own[s]
+        w = omega[s]
+        o = odds[s]
+        e_s = ev[s]
         for n in range(n_pad):
-            e = exp_nonpositive_f32(np.float32(omega[s, n] + max(own[s, n], 0.0) - top[n + 1]))
-            ev[s, n] = e * valid[n]
-            sums[n + 1] += e * valid[n]
-            osum[n + 1] += odds[s, n] * valid[n]
+            e = exp_nonpositive_f32(np.float32(w[n] + max(lam[n], 0.0) - top_in[n]))
+            e_s[n] = e * valid[n]
+            sums_in[n] += e * valid[n]
+            osum_in[n] += o[n] * valid[n]
     for n in range(n_pad):
-        top[n + 1] = top[n + 1] * valid[n] + (valid[n] - 1.0) * 1e30
+        top_in[n] = top_in[n] * valid[n] + (valid[n] - 1.0) * 1e30
 
     # Per ring: the window's largest M, the neighbouring rings' part of Σ e^{v − M},
     # the factor of the ring's own, and the neighbouring rings' odds.
@@ -368,31 +393,38 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
     beside = rings[4]
     here = rings[5]
     obeside = rings[6]
+    top_lo = top[:n_rings]
+    top_hi = top[2:n_rings + 2]
+    sums_lo = sums[:n_rings]
+    sums_hi = sums[2:n_rings + 2]
+    osum_lo = osum[:n_rings]
+    osum_hi = osum[2:n_rings + 2]
     for n in range(n_rings):
-        m = max(max(top[n], top[n + 1]), top[n + 2])
+        m = max(max(top_lo[n], top_in[n]), top_hi[n])
         shift[n] = m
-        beside[n] = (sums[n] * exp_nonpositive_f32(np.float32(top[n] - m))
-                     + sums[n + 2] * exp_nonpositive_f32(np.float32(top[n + 2] - m)))
-        here[n] = exp_nonpositive_f32(np.float32(top[n + 1] - m))
-        obeside[n] = osum[n] + osum[n + 2]
+        beside[n] = (sums_lo[n] * exp_nonpositive_f32(np.float32(top_lo[n] - m))
+                     + sums_hi[n] * exp_nonpositive_f32(np.float32(top_hi[n] - m)))
+        here[n] = exp_nonpositive_f32(np.float32(top_in[n] - m))
+        obeside[n] = osum_lo[n] + osum_hi[n]
     same = rings[7]
     for s in range(n_mapped):
+        dst = out[s]
         for n in range(n_rings):
             same[n] = 0.0
-            out[s, n] = 0.0               # (here: the ring's other odds)
+            dst[n] = 0.0               # (here: the ring's other odds)
         for k in range(n_sectors):
             if k != s:
                 e_k = ev[k]
                 o_k = odds[k]
-                dst = out[s]
                 for n in range(n_rings):
                     same[n] += e_k[n]
                     dst[n] += o_k[n]
+        lam = own[s]
         for n in range(n_rings):
-            lt = own[s, n]
+            lt = lam[n]
             terms = beside[n] + same[n] * here[n]
             log_x = shift[n] + log_f32(np.float32(max(terms, 1e-37)))
-            o_all = obeside[n] + out[s, n]
+            o_all = obeside[n] + dst[n]
             t = max(max(lt, log_x), 0.0)
             e_l = exp_nonpositive_f32(np.float32(lt - t))
             e_x = exp_nonpositive_f32(np.float32(log_x - t))
@@ -400,7 +432,7 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
             num = max(e_l * (1.0 + o_all), e_l + e_x)
             explained = log_f32(np.float32(num / (e_0 + e_x)))
             value = explained if lt >= 0.0 else lt
-            out[s, n] = min(max(value, -limit), limit) * informative[n]
+            dst[n] = min(max(value, -limit), limit) * informative[n]
 
 
 class LLRLayout(NamedTuple):
