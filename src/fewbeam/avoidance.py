@@ -27,7 +27,7 @@ import numpy as np
 
 from ._config import build
 from ._validate import check_choice, check_range
-from .jit import inline, jit
+from .jit import helper, inline, jit
 from .mapping import PolarGrid
 from .sonar import obstacle_echoes
 from .world import Obstacles, Pose
@@ -425,7 +425,7 @@ def level_yaw_rate(level, max_turn_rate_rad_s, n_levels):
     return -max_turn_rate_rad_s + 2.0 * max_turn_rate_rad_s * level / (n_levels - 1)
 
 
-@inline
+@helper
 def builtin_rule(c, belief, heading, x, y, obstacles, memory, p_actions, risk):
     """The action a policy of kind ``c.kind`` takes; ``risk`` receives its per-action figures.
 

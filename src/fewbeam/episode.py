@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from .avoidance import builtin_rule, command_level, decide, level_yaw_rate, policy_rule
-from .jit import compilation_notice, inline, jit
+from .jit import compilation_notice, copy_into, helper, inline, jit
 from .onboard import new_state, onboard_model, reset_state, update_belief
 from .scenario import POLICIES, Scenario
 from .sonar import Ping, obstacle_echoes, ping_into, preset
@@ -110,7 +110,7 @@ def _note_detections(detected, belief, x, y, heading, ox, oy, radius, sectors, c
             detected[i] = rng_m
 
 
-@inline
+@helper
 def run_loop(rule, limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
              needs_sonar, history, sensor_rng, motion_rng):
     """One episode of a policy whose compiled rule is ``rule``; returns (outcome code, time,
@@ -165,14 +165,14 @@ def run_loop(rule, limits, motion, ping, obstacles, model, state, sectors, cell_
             history.pose[pings, 0] = x
             history.pose[pings, 1] = y
             history.pose[pings, 2] = heading
-            history.belief[pings] = belief
-            history.intensity[pings] = intensity
-            history.echo[pings] = echo
+            copy_into(history.belief[pings], belief)
+            copy_into(history.intensity[pings], intensity)
+            copy_into(history.echo[pings], echo)
             history.action[pings] = choice
         x, y, heading, travelled = advance(positions, x, y, heading, command, motion,
                                              limits.interval_s, motion_rng)
         if record:
-            history.positions[pings] = positions
+            copy_into(history.positions[pings], positions)
         pings += 1
         for k in range(motion.substeps):
             px, py = positions[k, 0], positions[k, 1]

@@ -103,9 +103,9 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
         numba.core.caching.CacheImpl._locator_classes.insert(0, _locator)
 
 
-FIRST_RUN_S = 60
-"""About how long the first run on a machine compiles: 54 s measured for the episode loop
-(``fewbeam demo`` 60 s in all) in a fresh virtual environment on a 2-core machine."""
+FIRST_RUN_S = 35
+"""About how long the first run on a machine compiles: 32–35 s measured for the episode loop
+(``fewbeam demo`` 38 s in all) with an empty cache on a 2-core machine."""
 
 
 @contextlib.contextmanager
@@ -162,8 +162,8 @@ def jit(fn=None, *, fastmath=False, error_model="python", cache=True):
 
 def inline(fn):
     """Callable as is from Python, and inlined (as numba IR) into the compiled functions that
-    call it: for small helpers, and for those that take a policy's rule as an argument (a
-    compiled function passed on is resolved only when inlined, which keeps the caller cacheable).
+    call it: for small helpers only, since the IR is retyped at every call site (and again in
+    each function the caller is inlined into).
     """
     return numba.extending.register_jitable(inline="always")(fn)
 
@@ -172,10 +172,25 @@ def helper(fn=None, *, fastmath=False, error_model="python"):
     """Callable as is from Python, and compiled once per signature for the functions that call
     it (LLVM inlines it there).  For the large parts of a kernel: inlining them as numba IR
     would retype them at every call site, which took most of the first run's compilation.
+    A helper may take a compiled function (a policy's rule) as an argument: it is then
+    compiled once per rule, and the cached kernel that calls it stays cacheable.
     Give the flags of the kernels that call it, so that the arithmetic is the same."""
     def wrap(f):
         return numba.extending.register_jitable(fastmath=fastmath, error_model=error_model)(f)
     return wrap if fn is None else wrap(fn)
+
+
+@inline
+def copy_into(dst, src):
+    """``dst[...] = src`` for C-contiguous arrays of the same size, as a loop: numba's slice
+    assignment compiles a formatted shape-mismatch message (string code) at every site, which
+    cost seconds of the first run's compilation."""
+    d = dst.reshape(dst.size)
+    s = src.reshape(src.size)
+    if d.size != s.size:
+        raise ValueError("copy_into: arrays of different sizes")
+    for i in range(d.size):
+        d[i] = s[i]
 
 
 # --------------------------------------------------------------------------- float32 math

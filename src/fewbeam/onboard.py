@@ -41,7 +41,7 @@ from .avoidance import (
     decide,
     policy_rule,
 )
-from .jit import inline, jit
+from .jit import copy_into, helper, inline, jit
 from .mapping.llr import LLRLayout, LLRScratch, llr_into
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
@@ -96,12 +96,12 @@ def new_state(scenario: Scenario, policy: Policy) -> OnboardState:
 @jit
 def reset_state(model, state):
     """Back to the initial belief, no command executed, no encounter remembered."""
-    state.belief[:] = model.initial
+    copy_into(state.belief, model.initial)
     state.level[0] = -1
     state.memory[0] = 0.0
 
 
-@inline
+@helper
 def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, layout,
                   log_odds_limit, intensity):
     """Predict ``belief`` with yaw-rate level ``level`` (none if < 0), then the Bayes update

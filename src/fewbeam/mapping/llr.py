@@ -247,7 +247,9 @@ def _cells_blocked(g, const, taps, ell, rel, peak, total, n_p):
     # e^{ℓ_q − peak}: the exponentials in one flat float32 pass
     for s in range(n_sectors):          # on 1-D row views, which the compiler vectorises
         top = peak[s]
-        top[:] = ell[0, s * n_p]
+        first = ell[0, s * n_p]
+        for n in range(n_pad):          # (a loop: a slice assignment compiles an error message)
+            top[n] = first[n]
         for u in range(n_u):
             for p in range(n_p):
                 row = ell[u, s * n_p + p]
