@@ -23,6 +23,30 @@ def test_three_beam_grid_has_three_sectors_in_azimuth_order():
     assert grid.max_range_m >= preset("three").max_range_m
 
 
+def test_a_beam_masked_at_the_design_range_keeps_its_footprint_as_its_sector():
+    # 10 m above the seafloor the conical side beams of `three` cannot detect the design
+    # target at 50 m (the seafloor masks them), but do nearer: they keep a sector each,
+    # their 5-dB footprint (5°-25°) split in the middle of its overlap with the centre
+    # beam's cut-off interval.
+    env = Environment(altitude_m=10.0)
+    sim = simulator(preset("three"), env)
+    cut = sim.cutoff_angles(-30.0, 50.0)
+    assert np.isnan(cut[0]).all() and np.isnan(cut[2]).all() and np.isfinite(cut[1]).all()
+    assert np.isfinite(sim.cutoff_angles(-30.0, 30.0)).all()          # heard nearer
+    grid = grid_for_sonar(preset("three"), env, target_strength_db=-30.0, design_range_m=50.0)
+    edges = np.degrees(grid.sector_edges_rad)
+    centre_high = math.degrees(cut[1, 1])
+    middle = 0.5 * (5.0 + centre_high)
+    np.testing.assert_allclose(edges, [[-25.0, -middle], [-middle, middle], [middle, 25.0]],
+                               atol=1e-9)
+
+
+def test_a_grid_needs_one_beam_that_detects_at_the_design_range():
+    with pytest.raises(ValueError, match="no beam can detect"):
+        grid_for_sonar(preset("three"), Environment(), target_strength_db=-80.0,
+                       design_range_m=50.0)
+
+
 def test_single_beam_grid_is_one_sector_and_cell_multiple_scales_rings():
     env = Environment()
     one = grid_for_sonar(preset("single"), env, target_strength_db=-30.0, design_range_m=50.0)

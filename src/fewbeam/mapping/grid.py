@@ -172,6 +172,13 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     estimated sound speed); rings out to the sonar's maximum range; sectors
     from the beams' cut-off angles for an obstacle of ``target_strength_db``
     at ``design_range_m`` (:meth:`fewbeam.sonar.Sonar.cutoff_angles`).
+
+    A beam that cannot detect that obstacle at the design range (reverberation
+    masks it there, as the seafloor masks conical side beams at low altitude)
+    still hears it nearer, and its echoes need a sector of their own rather
+    than the neighbour's: its sector is its nominal footprint (its
+    ``width_level_db`` interval), cut where it overlaps a neighbour's
+    (docs/model.md §4.1).  At least one beam must detect at the design range.
     """
     from ..sonar import simulator
 
@@ -181,6 +188,11 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     n_rings = int(math.ceil(sonar.max_range_m / length))
     footprints = np.array([[b.azimuth_rad - b.horizontal_width_rad / 2,
                             b.azimuth_rad + b.horizontal_width_rad / 2] for b in sonar.beams])
-    sectors = sectors_from_cutoffs(sim.cutoff_angles(target_strength_db, design_range_m),
-                                   footprints)
+    cutoffs = sim.cutoff_angles(target_strength_db, design_range_m)
+    blind = ~np.all(np.isfinite(cutoffs), axis=1)
+    if blind.all():
+        raise ValueError("no beam can detect the design target at the design range: "
+                         "the grid would have no sector")
+    cutoffs[blind] = footprints[blind]      # masked at the design range, heard nearer
+    sectors = sectors_from_cutoffs(cutoffs, footprints)
     return PolarGrid(sectors, length, n_rings, prior)
