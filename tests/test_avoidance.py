@@ -12,7 +12,9 @@ from fewbeam.avoidance import (
     TrajectoryOccupancy,
     heading_error,
     nominal_path,
+    return_time_s,
     sample_paths,
+    sample_reach,
     steering_yaw_rate,
 )
 from fewbeam.mapping import PolarGrid
@@ -119,6 +121,50 @@ def test_expected_loss_goes_straight_in_clear_water_and_dodges_to_the_clear_side
     belief[0, ring - 10:ring + 10] = 0.99        # now the starboard side blocked
     policy.reset()
     assert policy.decide(belief=belief, pose=pose, obstacles=None).name == "port"
+
+
+def test_reach_holds_each_path_and_its_return_to_the_goal_heading():
+    common = dict(surge_m_s=2.5, surge_std_m_s=0.0, yaw_rate_std_rad_s=0.0,
+                  steering_gain_per_s=0.5, max_turn_rate_rad_s=0.15, horizon_s=8.0,
+                  return_s=return_time_s(horizon_s=8.0, max_turn_rate_rad_s=0.15,
+                                         steering_gain_per_s=0.5),
+                  step_s=0.1, samples=4, rng=np.random.default_rng(0))
+    headings = np.radians([-90.0, 0.0, 90.0])
+    straight = sample_reach(turn_rate_rad_s=None, headings_rad=headings, **common)
+    port = sample_reach(turn_rate_rad_s=0.15, headings_rad=headings, **common)
+    assert straight.shape == port.shape == (3, 4, 3)
+    assert np.all(straight[..., 0] <= 0.0) and np.all(straight[..., 1] >= 0.0)
+    assert np.all(straight[..., 2] <= 0.0)
+    np.testing.assert_allclose(straight[1], 0.0, atol=1e-9)   # on course: stays on the line
+    # a port turn from the goal heading: 8 s at 0.15 rad/s, then the way back, all to port
+    assert np.all(port[1, :, 0] > -1e-9) and np.all(port[1, :, 1] > 5.0)
+    # heading 90° to port: steering back still gains ground to port, the turn more so
+    assert np.all(port[2, :, 1] > straight[2, :, 1]) and np.all(straight[2, :, 1] > 10.0)
+    # heading 90° to starboard mirrors heading 90° to port for the straight action
+    np.testing.assert_allclose(straight[0, :, 0], -straight[2, :, 1], atol=1e-9)
+    # the return is long enough to turn back from the largest heading error and settle
+    assert common["return_s"] > (math.radians(120.0) + 0.15 * 8.0) / 0.15
+
+
+def test_expected_loss_keeps_the_vehicle_in_the_area(three):
+    """An obstacle dead ahead, both sides clear: near the port edge of the area the rule
+    dodges to starboard, near the starboard edge to port; with the position unknown (NaN)
+    the area is not weighed."""
+    sc = three
+    policy = sc.policy("expected-loss")
+    belief = clear_belief(sc)
+    belief[1, int(12.0 / sc.grid.cell_length_m)] = 0.99
+    width = sc.world.width_m
+    policy.reset()
+    assert policy.decide(belief=belief, pose=Pose(50.0, width - 2.0, 0.0)).name == "starboard"
+    policy.reset()
+    assert policy.decide(belief=belief, pose=Pose(50.0, 2.0, 0.0)).name == "port"
+    policy.reset()
+    unknown = policy.decide(belief=belief, pose=Pose(50.0, math.nan, 0.0))
+    policy.reset()
+    middle = policy.decide(belief=belief, pose=Pose(50.0, width / 2, 0.0))
+    assert unknown.name == middle.name != "straight"
+    assert unknown.risk == middle.risk
 
 
 def test_single_beam_rule_intervenes_only_inside_the_unavoidable_zone(three):

@@ -37,4 +37,4 @@ def test_a_custom_rule_avoids_an_obstacle_ahead_and_its_faces_agree():
     history = result.history
     for pose, ping, action in zip(history["pose"], history["ping"], history["action"],
                                   strict=True):
-        assert names[onboard.step(ping.intensity, pose.heading_rad)] == action
+        assert names[onboard.step(ping.intensity, pose.heading_rad, pose.x_m, pose.y_m)] == action

@@ -76,7 +76,8 @@ def test_the_onboard_system_makes_the_loops_decisions_on_its_pings(scenarios, ke
         onboard.reset()
         for pose, ping, belief, action in zip(history["pose"], history["ping"],
                                               history["belief"], history["action"], strict=True):
-            assert names[onboard.step(ping.intensity, pose.heading_rad)] == action
+            chosen = onboard.step(ping.intensity, pose.heading_rad, pose.x_m, pose.y_m)
+            assert names[chosen] == action
             np.testing.assert_array_equal(onboard.belief, belief)
 
 

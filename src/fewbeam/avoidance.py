@@ -228,6 +228,55 @@ def sample_paths(*, surge_m_s: float, surge_std_m_s: float, turn_rate_rad_s: flo
     return xs, ys, hs
 
 
+def return_time_s(*, horizon_s: float, max_turn_rate_rad_s: float,
+                  steering_gain_per_s: float) -> float:
+    """How long the return to the goal heading after an action is followed (:func:`sample_reach`).
+
+    Long enough to turn back at the full rate from the largest tabulated heading
+    error plus a full-rate turn over the horizon, then settle for three time
+    constants of the steering law: derived from the vehicle, not chosen.
+    """
+    worst = HEADING_ERROR_MAX_RAD + max_turn_rate_rad_s * horizon_s
+    return worst / max_turn_rate_rad_s + 3.0 / steering_gain_per_s
+
+
+def sample_reach(*, surge_m_s: float, surge_std_m_s: float, turn_rate_rad_s: float | None,
+                 yaw_rate_std_rad_s: float, headings_rad, steering_gain_per_s: float,
+                 max_turn_rate_rad_s: float, horizon_s: float, return_s: float, step_s: float,
+                 samples: int, rng: np.random.Generator) -> np.ndarray:
+    """How far an action's sampled paths reach in the area: (headings, samples, 3), m.
+
+    Each path starts at the origin with heading ``headings_rad[e]`` from the goal
+    direction (+x), holds the action for ``horizon_s`` (a constant yaw-rate
+    command ``turn_rate_rad_s``; None: the straight action's steering law), then
+    returns to the goal heading with the steering law for ``return_s``; each
+    carries its own constant surge and yaw-rate errors, as in
+    :func:`sample_paths`.  Per path: the least y, the largest y and the least
+    x it reaches, relative to its start (the area's axes).
+    """
+    e = np.asarray(headings_rad, dtype=float)[:, None] * np.ones((1, samples))
+    v = np.maximum(surge_m_s + surge_std_m_s * rng.standard_normal(samples), 0.0)[None, :]
+    bias = yaw_rate_std_rad_s * rng.standard_normal(samples)[None, :]
+    x = np.zeros_like(e)
+    y = np.zeros_like(e)
+    h = e.copy()
+    low_y, high_y, low_x = x.copy(), x.copy(), x.copy()
+    n_action = int(round(horizon_s / step_s))
+    for k in range(n_action + int(round(return_s / step_s))):
+        if k < n_action and turn_rate_rad_s is not None:
+            command = turn_rate_rad_s
+        else:
+            command = steering_yaw_rate(heading_error(h), steering_gain_per_s,
+                                        max_turn_rate_rad_s)
+        dx, dy, dh = nominal_path(v, command + bias, step_s)
+        c, s = np.cos(h), np.sin(h)
+        x, y, h = x + c * dx - s * dy, y + s * dx + c * dy, h + dh
+        np.minimum(low_y, y, out=low_y)
+        np.maximum(high_y, y, out=high_y)
+        np.minimum(low_x, x, out=low_x)
+    return np.stack([low_y, high_y, low_x], axis=-1)
+
+
 @dataclass(frozen=True, eq=False)
 class TrajectoryOccupancy:
     """For one action: q(c) = P(the swept disc passes through cell c within the horizon).
@@ -299,6 +348,7 @@ class TrajectoryTable:
     outside_area_m2: np.ndarray  # (n_actions, n_errors)
     progress_m: np.ndarray       # (n_actions, n_errors): mean advance toward the goal over T
     errors_rad: np.ndarray
+    reach_m: np.ndarray          # (n_actions, n_errors, samples, 3): sample_reach per action
 
     @classmethod
     def build(cls, grid: PolarGrid, config: AvoidanceConfig, *, surge_m_s: float,
@@ -332,7 +382,15 @@ class TrajectoryTable:
             if action.turn != 0.0:
                 q[a, 1:] = q[a, 0]
                 outside[a, 1:] = outside[a, 0]
-        return cls(q, outside, progress, errors)
+        # (drawn after the occupancies, which therefore do not depend on it)
+        back = return_time_s(horizon_s=config.horizon_s, max_turn_rate_rad_s=max_turn_rate_rad_s,
+                             steering_gain_per_s=config.steering_gain_per_s)
+        reach = np.stack([
+            sample_reach(turn_rate_rad_s=(action.turn * max_turn_rate_rad_s if action.turn
+                                          else None),
+                         headings_rad=errors, return_s=back, **common)
+            for action in config.actions])
+        return cls(q, outside, progress, errors, reach)
 
     def deviation_cost(self, config: AvoidanceConfig, surge_m_s: float) -> np.ndarray:
         """C0 per action and heading error: progress toward the goal lost over the horizon.
@@ -370,6 +428,8 @@ class PolicyConstants(NamedTuple):
     q_by_error: np.ndarray      # (K, A, cells) expected loss: trajectory occupancy per action
     deviation: np.ndarray       # (K, A) expected loss: C0, m
     unseen: np.ndarray          # (K, A) expected loss: ρ·A_out, the unseen water's risk
+    reach: np.ndarray           # (K, A, samples, 3) expected loss: how far paths reach (area)
+    area_width: float           # expected loss: the area's width, m (y in [0, width], x ≥ 0)
     signs: np.ndarray           # (A,) the side of each action: −1, 0, +1
     settings: AvoidanceSettings  # the configuration's numbers (costs, margins, horizons)
     u_zone: np.ndarray          # (K, cells) single beam: occupancy of the unavoidable zone
@@ -446,10 +506,17 @@ def builtin_rule(c, belief, heading, x, y, obstacles, memory, p_actions, risk):
         if c.kind == EXPECTED_LOSS:
             last_sign = memory[0]
             matvec(p, c.q_by_error[k], flat)
+            reach = c.reach[k]
+            n_paths = reach.shape[1]
             for a in range(p.size):           # the paper's sum, plus the unseen water's
                 p[a] = p[a] + c.unseen[k, a]
                 reversal = c.settings.reversal_cost if c.signs[a] * last_sign < 0.0 else 0.0
-                risk[a] = c.deviation[k, a] + reversal + c.settings.collision_cost * p[a]
+                leaves = 0                      # paths (and their return) that leave the area
+                for j in range(n_paths):
+                    leaves += ((y + reach[a, j, 0] < 0.0) or (y + reach[a, j, 1] > c.area_width)
+                               or (x + reach[a, j, 2] < 0.0))
+                risk[a] = (c.deviation[k, a] + reversal
+                           + c.settings.collision_cost * (p[a] + leaves / n_paths))
             for a in range(1, p.size):
                 if risk[a] < risk[choice]:
                     choice = a
@@ -543,7 +610,8 @@ class Policy:
                 kind=int(self.kind), action_turn=np.array([a.turn for a in self.actions]),
                 error_step=HEADING_ERROR_STEP_RAD, n_errors=1,
                 q_by_error=np.zeros((1, n_actions, 1)), deviation=np.zeros((1, n_actions)),
-                unseen=np.zeros((1, n_actions)), signs=np.zeros(n_actions),
+                unseen=np.zeros((1, n_actions)), reach=np.zeros((1, n_actions, 1, 3)),
+                area_width=math.inf, signs=np.zeros(n_actions),
                 settings=self.config.settings(), u_zone=one, threshold=0.0,
                 turn_action=0, straight_x=one, straight_y=one,
                 turns_x=np.zeros((n_actions, 1)), turns_y=np.zeros((n_actions, 1)),
@@ -591,8 +659,12 @@ def policy_rule(policy: Policy):
 
 
 class ExpectedLossPolicy(Policy):
-    """The paper's multi-action rule (§III-B): a* = argmin_a C0(a) + C1·P(collision | a).
+    """The paper's multi-action rule (§III-B): a* = argmin_a C0(a) + C1·P(failure | a).
 
+    P(failure | a) is the paper's P(collision | a) plus P(leave | a), the share
+    of the action's sampled paths that, with the return to the goal heading
+    after them, leave the area (``area_width_m``; inf: no area): leaving the
+    area is a failure too (docs/model.md §7).
     C0 is the deviation cost of the action, plus ``reversal_cost`` for a turn
     to the side opposite to the last turn of the current encounter: a
     receding-horizon rule that may flip sides every ping wastes the room it
@@ -603,15 +675,18 @@ class ExpectedLossPolicy(Policy):
     name = "expected-loss"
     kind = EXPECTED_LOSS
 
-    def __init__(self, config: AvoidanceConfig, table: TrajectoryTable, *, surge_m_s: float):
+    def __init__(self, config: AvoidanceConfig, table: TrajectoryTable, *, surge_m_s: float,
+                 area_width_m: float = math.inf):
         super().__init__(config.actions, config)
         self.table = table
+        self.area_width_m = float(area_width_m)
         self.deviation = table.deviation_cost(config, surge_m_s)                 # (A, K)
         self.unseen_risk = config.unseen_obstacle_density_per_m2 * table.outside_area_m2  # (A, K)
 
     def _fill(self) -> dict:
         return dict(q_by_error=self.table.q.transpose(1, 0, 2), deviation=self.deviation.T,
                     unseen=self.unseen_risk.T,
+                    reach=self.table.reach_m.transpose(1, 0, 2, 3), area_width=self.area_width_m,
                     signs=np.array([math.copysign(1.0, a.turn) if a.turn else 0.0
                                     for a in self.actions]),
                     n_errors=int(self.table.errors_rad.size))

@@ -4,8 +4,9 @@ The onboard step is what would run on the vehicle's computer — predict the
 local map with the yaw rate last commanded (motion model), update it with the
 new ping (measurement model, Bayes), choose an action (the policy's compiled
 rule) and record the command that executes it.  It knows only what the
-vehicle knows: the ping and its own heading estimate (and, for the oracle
-baseline, the truth it is handed).
+vehicle knows: the ping, its own heading estimate and, where its navigation
+gives one, its position in the area (the expected-loss rule keeps the
+vehicle inside it); for the oracle baseline, the truth it is handed.
 
 It is written once, as the compiled :func:`onboard_update` and
 :func:`onboard_decide`, on an :class:`OnboardModel` (constant for a scenario
@@ -27,6 +28,7 @@ True
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple
 
 import numba
@@ -167,12 +169,12 @@ class _Compiled:
     def update(self, intensity):
         update_state(self.model, self.state, intensity)
 
-    def decide(self, heading):
-        return decide_with(decide, self.model, self.state, heading, 0.0, 0.0, self.nowhere)
+    def decide(self, heading, x, y):
+        return decide_with(decide, self.model, self.state, heading, x, y, self.nowhere)
 
-    def step(self, intensity, heading):
+    def step(self, intensity, heading, x, y):
         update_state(self.model, self.state, intensity)
-        return decide_with(decide, self.model, self.state, heading, 0.0, 0.0, self.nowhere)
+        return decide_with(decide, self.model, self.state, heading, x, y, self.nowhere)
 
 
 class _CustomRule:
@@ -188,12 +190,12 @@ class _CustomRule:
     def update(self, intensity):
         onboard_update(self.model, self.state, intensity)
 
-    def decide(self, heading):
-        return self.decide_now(self.model, self.state, heading, 0.0, 0.0, self.nowhere)
+    def decide(self, heading, x, y):
+        return self.decide_now(self.model, self.state, heading, x, y, self.nowhere)
 
-    def step(self, intensity, heading):
+    def step(self, intensity, heading, x, y):
         onboard_update(self.model, self.state, intensity)
-        return self.decide_now(self.model, self.state, heading, 0.0, 0.0, self.nowhere)
+        return self.decide_now(self.model, self.state, heading, x, y, self.nowhere)
 
 
 @functools.cache
@@ -257,23 +259,27 @@ class OnboardSystem:
             return None
         return self.scenario.level_yaw_rate(level)
 
-    def step(self, intensity: np.ndarray, heading_rad: float) -> int:
+    def step(self, intensity: np.ndarray, heading_rad: float, x_m: float = math.nan,
+             y_m: float = math.nan) -> int:
         """One ping: :meth:`update`, then :meth:`decide`; returns the chosen action's index.
 
         ``intensity`` is the ping's received intensity per beam and bin,
         shape (n_beams, n_bins), µPa²; ``heading_rad`` the vehicle's heading
-        estimate (the goal is along +x).
+        estimate (the goal is along +x); ``x_m``, ``y_m`` its position in the
+        area as its navigation estimates it (NaN: unknown, and the expected-loss
+        rule then does not weigh leaving the area).
         """
         return self._system.step(np.ascontiguousarray(intensity, dtype=float),
-                                 float(heading_rad))
+                                 float(heading_rad), float(x_m), float(y_m))
 
     def update(self, intensity: np.ndarray) -> None:
         """Predict the map with the last command (if any), then the Bayes update with a ping."""
         self._system.update(np.ascontiguousarray(intensity, dtype=float))
 
-    def decide(self, heading_rad: float) -> int:
-        """Choose an action for the current map and heading and record its yaw-rate command."""
-        return self._system.decide(float(heading_rad))
+    def decide(self, heading_rad: float, x_m: float = math.nan, y_m: float = math.nan) -> int:
+        """Choose an action for the current map, heading and position (see :meth:`step`) and
+        record its yaw-rate command."""
+        return self._system.decide(float(heading_rad), float(x_m), float(y_m))
 
 
 __all__ = ["ObstacleEchoes", "OnboardModel", "OnboardState", "OnboardSystem", "new_state",

@@ -172,7 +172,8 @@ class Scenario:
             name = "single-beam-reaction" if self.grid.n_sectors == 1 else "expected-loss"
         v = self.vehicle
         if name == "expected-loss":
-            return ExpectedLossPolicy(self.avoidance, self.trajectories, surge_m_s=v.surge_m_s)
+            return ExpectedLossPolicy(self.avoidance, self.trajectories, surge_m_s=v.surge_m_s,
+                                      area_width_m=self.world.width_m)
         if name == "single-beam-reaction":
             return SingleBeamReactionPolicy(self.avoidance, self.trajectories, self.grid,
                                             surge_m_s=v.surge_m_s,
@@ -250,7 +251,7 @@ def _shared_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: A
             yaw_rate_std_rad_s=vehicle.assumed_yaw_rate_std_rad_s,
             disc_radius_m=vehicle.radius_m + avoidance.safety_margin_m, rng=rng)
         for array in (trajectories.q, trajectories.outside_area_m2, trajectories.progress_m,
-                      trajectories.errors_rad, translation.data,
+                      trajectories.errors_rad, trajectories.reach_m, translation.data,
                       translation.indices, translation.indptr):
             array.flags.writeable = False           # shared by every scenario that reuses them
         with _TABLES_LOCK:                          # threads may build scenarios at once

@@ -73,8 +73,12 @@ def test_llr_fast_matches_numpy(scenario):
         for name, intensity in _pings(scenario):
             llr_into(out, intensity, belief, *state)
             assert np.isfinite(out).all(), name
+            # float32 products (≤ 2.8e-4 nats, docs/model.md §8) and explaining away; at
+            # ±200 dB the float64 oracle's own values are multiples of 2^-8 (differences of
+            # numbers near 1e13)
+            atol = 1e-3 if "200 dB" in name else 5e-4
             np.testing.assert_allclose(out, mm.llr_reference(intensity, belief), rtol=1e-4,
-                                       atol=1e-4, err_msg=f"{label}, {name}")
+                                       atol=atol, err_msg=f"{label}, {name}")
 
 
 def test_exp_f32_matches_numpy():

@@ -173,11 +173,12 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     from the beams' cut-off angles for an obstacle of ``target_strength_db``
     at ``design_range_m`` (:meth:`fewbeam.sonar.Sonar.cutoff_angles`).
 
-    A beam that cannot detect that obstacle at the design range (reverberation
-    masks it there, as the seafloor masks conical side beams at low altitude)
-    still hears it nearer, and its echoes need a sector of their own rather
-    than the neighbour's: its sector is its nominal footprint (its
-    ``width_level_db`` interval), cut where it overlaps a neighbour's
+    Every beam's interval holds at least its nominal footprint (its
+    ``width_level_db`` interval, the paper's "5 dB area"): a beam whose
+    cut-offs at the design range are narrower, or absent, is masked there by
+    a boundary's return (the surface's at 50 m below it, the seafloor's for
+    conical beams near it) but hears its whole footprint nearer, and its
+    echoes need a sector of their own rather than the neighbour's
     (docs/model.md §4.1).  At least one beam must detect at the design range.
     """
     from ..sonar import simulator
@@ -189,10 +190,12 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     footprints = np.array([[b.azimuth_rad - b.horizontal_width_rad / 2,
                             b.azimuth_rad + b.horizontal_width_rad / 2] for b in sonar.beams])
     cutoffs = sim.cutoff_angles(target_strength_db, design_range_m)
-    blind = ~np.all(np.isfinite(cutoffs), axis=1)
-    if blind.all():
+    if not np.isfinite(cutoffs).all(axis=1).any():
         raise ValueError("no beam can detect the design target at the design range: "
                          "the grid would have no sector")
-    cutoffs[blind] = footprints[blind]      # masked at the design range, heard nearer
+    # a beam masked at the design range, in all or part of its footprint, hears it nearer
+    cutoffs = np.where(np.isfinite(cutoffs), cutoffs, footprints)
+    cutoffs = np.column_stack([np.minimum(cutoffs[:, 0], footprints[:, 0]),
+                               np.maximum(cutoffs[:, 1], footprints[:, 1])])
     sectors = sectors_from_cutoffs(cutoffs, footprints)
     return PolarGrid(sectors, length, n_rings, prior)
