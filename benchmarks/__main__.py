@@ -70,16 +70,16 @@ def _bayes_loop(n, model, state):
 
 
 @numba.njit
-def _decide_loop(n, model, state, heading, obstacles):
+def _decide_loop(n, model, state, heading, x, y, obstacles):
     for _ in range(n):
-        onboard_decide(model, state, heading, 0.0, 0.0, obstacles)
+        onboard_decide(model, state, heading, x, y, obstacles)
 
 
 @numba.njit
-def _step_loop(n, model, state, intensity, heading, obstacles):
+def _step_loop(n, model, state, intensity, heading, x, y, obstacles):
     for _ in range(n):
         onboard_update(model, state, intensity)
-        onboard_decide(model, state, heading, 0.0, 0.0, obstacles)
+        onboard_decide(model, state, heading, x, y, obstacles)
 
 
 def _loop_us(fn, *args, number: int = 2000, repeats: int = 7) -> float:
@@ -142,7 +142,7 @@ def stages(name: str, maps: int) -> None:
     echoes, nowhere = obstacle_echoes(obstacles), obstacle_echoes(obstacles.none())
     flat = np.ascontiguousarray(intensity)
     onboard_update(model, state, flat)
-    straight = onboard_decide(model, state, 0.0, 0.0, 0.0, nowhere)
+    straight = onboard_decide(model, state, 0.0, pose.x_m, pose.y_m, nowhere)
     level = int(state.level[0])
     times = {
         "ping": _loop_us(_ping_loop, np.zeros_like(flat), np.zeros_like(flat), sim.tables,
@@ -150,10 +150,10 @@ def stages(name: str, maps: int) -> None:
         "predict": _loop_us(_predict_loop, model, state, level),
         "measurement": _loop_us(_measurement_loop, model, state, flat),
         "bayes": _loop_us(_bayes_loop, model, state),
-        "decide": _loop_us(_decide_loop, model, state, 0.0, nowhere),
+        "decide": _loop_us(_decide_loop, model, state, 0.0, pose.x_m, pose.y_m, nowhere),
     }
     state = new_state(sc, policy)
-    whole = _loop_us(_step_loop, model, state, flat, 0.0, nowhere)
+    whole = _loop_us(_step_loop, model, state, flat, 0.0, pose.x_m, pose.y_m, nowhere)
     print(f"        inside a compiled loop: onboard step {whole:.1f} µs (stages timed apart: "
           f"predict {times['predict']:.1f}, measurement {times['measurement']:.1f}, Bayes "
           f"{times['bayes']:.1f}, decide {times['decide']:.1f}; action {straight}); "

@@ -9,6 +9,7 @@ import pytest
 
 from fewbeam.avoidance import (
     AvoidanceConfig,
+    ExpectedLossPolicy,
     TrajectoryOccupancy,
     heading_error,
     nominal_path,
@@ -165,6 +166,16 @@ def test_expected_loss_keeps_the_vehicle_in_the_area(three):
     middle = policy.decide(belief=belief, pose=Pose(50.0, width / 2, 0.0))
     assert unknown.name == middle.name != "straight"
     assert unknown.risk == middle.risk
+    # a policy built without an area (width inf) weighs no edge, not even y = 0 or x = 0
+    boundless = ExpectedLossPolicy(sc.avoidance, sc.trajectories, surge_m_s=sc.vehicle.surge_m_s)
+    for pose in (Pose(0.0, 0.0, 0.0), Pose(50.0, width - 2.0, 0.0), Pose(50.0, 2.0, 0.0)):
+        boundless.reset()
+        assert boundless.decide(belief=belief, pose=pose).risk == middle.risk
+
+
+def test_a_straight_action_that_never_steers_back_is_refused():
+    with pytest.raises(ValueError, match="steering_gain_per_s"):
+        AvoidanceConfig(steering_gain_per_s=0.0)
 
 
 def test_single_beam_rule_intervenes_only_inside_the_unavoidable_zone(three):

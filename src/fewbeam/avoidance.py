@@ -4,7 +4,8 @@ Every policy chooses one of a set of *actions* (data, not code paths: the
 default set is straight toward the goal, a full-rate turn to port and one to
 starboard) from what it knows:
 
-``ExpectedLossPolicy``       the multi-action Bayes rule, a* = argmin C0(a) + C1·P(collision | a);
+``ExpectedLossPolicy``       the multi-action Bayes rule, a* = argmin C0(a) + C1·P(failure | a)
+                             (a collision, or leaving the area);
 ``SingleBeamReactionPolicy`` the pencil-beam reaction rule: intervene when
                              P(H1)/P(H0) > (C10 − C00)/(C01 − C11);
 ``OraclePolicy``             perfect knowledge of the true obstacles (lower bound);
@@ -113,7 +114,7 @@ class AvoidanceConfig:
                     self.collision_cost, high_open=True)
         check_range("unseen_obstacle_density_per_m2", self.unseen_obstacle_density_per_m2,
                     0.0, 1.0)
-        check_range("steering_gain_per_s", self.steering_gain_per_s, 0.0, 100.0)
+        check_range("steering_gain_per_s", self.steering_gain_per_s, 0.0, 100.0, low_open=True)
         check_range("reversal_cost", self.reversal_cost, 0.0, 1e9)
         check_range("clear_probability", self.clear_probability, 0.0, 1.0)
         check_choice("occupancy_model", self.occupancy_model, OCCUPANCY_MODELS)
@@ -508,11 +509,12 @@ def builtin_rule(c, belief, heading, x, y, obstacles, memory, p_actions, risk):
             matvec(p, c.q_by_error[k], flat)
             reach = c.reach[k]
             n_paths = reach.shape[1]
+            bounded = math.isfinite(c.area_width)
             for a in range(p.size):           # the paper's sum, plus the unseen water's
                 p[a] = p[a] + c.unseen[k, a]
                 reversal = c.settings.reversal_cost if c.signs[a] * last_sign < 0.0 else 0.0
                 leaves = 0                      # paths (and their return) that leave the area
-                for j in range(n_paths):
+                for j in range(n_paths if bounded else 0):
                     leaves += ((y + reach[a, j, 0] < 0.0) or (y + reach[a, j, 1] > c.area_width)
                                or (x + reach[a, j, 2] < 0.0))
                 risk[a] = (c.deviation[k, a] + reversal

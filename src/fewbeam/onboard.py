@@ -139,8 +139,9 @@ def onboard_update(model, state, intensity):
 def decide_with(rule, model, state, heading, x, y, obstacles):
     """The action ``rule`` chooses for the current belief and heading; records its yaw level.
 
-    ``x``, ``y`` and ``obstacles`` (:class:`~fewbeam.sonar.ObstacleEchoes`) are
-    the truth, read only by the oracle baseline.
+    ``x``, ``y`` are the vehicle's position in the area (the expected-loss rule
+    weighs leaving it; NaN: unknown) and ``obstacles``
+    (:class:`~fewbeam.sonar.ObstacleEchoes`) the truth, read only by the oracle.
     """
     choice = rule(model.policy, state.belief, heading, x, y, obstacles, state.memory,
                   state.p_actions, state.risk)

@@ -134,7 +134,7 @@ def test_an_obstacle_is_shown_elsewhere_only_or_missing():
     assert elsewhere.obstacles[centre, band].tolist() == [0, 1, 0]
     assert missing.obstacles.sum() == 1 and missing.obstacles[centre, band].tolist() == [0, 0, 1]
     # occupied: the cells within 2 m + one ring length of the centre, only in the centre sector
-    # (the side sectors start 9.7° off the bow: 5 m away at 30 m)
+    # (the side sectors start 6.9° off the bow: 3.6 m away at 30 m, beyond the grown 2.4 m)
     rings = np.flatnonzero(np.abs(grid.ring_centres_m - 30.0)
                            <= 2.0 + grid.cell_length_m + grid.cell_length_m / 2)
     assert shown.occupied.sum() == rings.size

@@ -187,8 +187,9 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     sim = simulator(sonar, environment)
     length = sim.resolution_m * cell_multiple
     n_rings = int(math.ceil(sonar.max_range_m / length))
-    footprints = np.array([[b.azimuth_rad - b.horizontal_width_rad / 2,
-                            b.azimuth_rad + b.horizontal_width_rad / 2] for b in sonar.beams])
+    footprints = np.clip([[b.azimuth_rad - b.horizontal_width_rad / 2,
+                           b.azimuth_rad + b.horizontal_width_rad / 2] for b in sonar.beams],
+                         -math.pi, math.pi)
     cutoffs = sim.cutoff_angles(target_strength_db, design_range_m)
     if not np.isfinite(cutoffs).all(axis=1).any():
         raise ValueError("no beam can detect the design target at the design range: "
