@@ -15,7 +15,7 @@ At every ping interval:
 The episode ends at the goal line, on collision (centre distance < obstacle
 radius + vehicle radius), on leaving the area, or at the time limit
 (:class:`Outcome`).  :func:`run_episode` is the Python face of the compiled
-loop (:func:`run_loop`, cached as :func:`episode_loop` for the built-in
+loop (:func:`loop_source`, cached as :func:`episode_loop` for the built-in
 rules); with ``record=True`` the same loop also writes what a figure is drawn
 from (pose, belief, ping and action at every ping).
 """
@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from .avoidance import builtin_rule, command_level, decide, level_yaw_rate, policy_rule
-from .jit import compilation_notice, copy_into, helper, inline, jit
+from .jit import compilation_notice, copy_into, inline, jit
 from .onboard import new_state, onboard_model, reset_state, update_belief
 from .scenario import POLICIES, Scenario
 from .sonar import Ping, obstacle_echoes, ping_into, preset
@@ -110,100 +110,104 @@ def _note_detections(detected, belief, x, y, heading, ox, oy, radius, sectors, c
             detected[i] = rng_m
 
 
-@helper
-def run_loop(rule, limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
-             needs_sonar, history, sensor_rng, motion_rng):
-    """One episode of a policy whose compiled rule is ``rule``; returns (outcome code, time,
-    path, closest approach, interventions, pings, first detection range per obstacle).
+def loop_source(rule):
+    """The episode loop of a policy's compiled ``rule``, as the Python function numba compiles:
+    :func:`episode_loop` (the built-in rules, cached) or a policy's own (:func:`loop_for`).
 
-    ``limits`` (:class:`~fewbeam.scenario.EpisodeLimits`), ``motion``
-    (:class:`~fewbeam.vehicle.TrueMotion`), ``ping`` (the true sea's
-    :class:`~fewbeam.sonar.PingTables`), ``obstacles``
-    (:class:`~fewbeam.sonar.ObstacleEchoes`), ``model`` and ``state`` (the
-    onboard step's, :mod:`fewbeam.onboard`; the state is overwritten),
-    ``sectors`` (n_sectors, 2) the grid's sector edges, rad.  ``history`` is
-    written where it has room (:func:`new_history`).
+    ``rule`` is bound here rather than passed, so that the cached loop is one compiled
+    function: a wrapper around a loop taking the rule cost its own re-optimisation of every
+    callee on the first run (~4 s).
     """
-    n_beams, n_bins = ping.background.shape
-    # every field the loop reads, read once: not per ping (see onboard.update_belief)
-    ox, oy = obstacles.x_m, obstacles.y_m
-    n_obstacles = ox.size
-    record = history.time_s.size > 0
-    belief, predicted, llr, scratch = state.belief, state.predicted, state.llr, state.scratch
-    llr_scratch, level = state.llr_scratch, state.level
-    memory, p_actions, risk = state.memory, state.p_actions, state.risk
-    motion_tables, layout, log_odds_limit = model.motion, model.llr, model.log_odds_limit
-    policy, steering = model.policy, model.steering
-    reset_state(model, state)
-    x, y, heading = limits.start_x_m, limits.start_y_m, limits.start_heading_rad
-    detected = np.full(n_obstacles, np.nan)
-    contact = obstacles.radius_m + limits.vehicle_radius_m
-    closest = math.inf
-    path = 0.0
-    interventions = 0
-    t = 0.0
-    pings = 0
-    outcome = _TIMEOUT
-    intensity = np.zeros((n_beams, n_bins))
-    echo = np.zeros((n_beams, n_bins))
-    positions = np.zeros((motion.substeps, 2))
-    while t < limits.time_limit_s:
-        if needs_sonar:
-            ping_into(intensity, echo, ping, obstacles, x, y, heading, sensor_rng)
-            update_belief(belief, predicted, llr, scratch, llr_scratch, level[0], motion_tables,
-                          layout, log_odds_limit, intensity)
-            if n_obstacles:
-                _note_detections(detected, belief, x, y, heading, ox, oy, obstacles.radius_m,
-                                 sectors, cell_length_m)
-        choice = rule(policy, belief, heading, x, y, obstacles, memory, p_actions, risk)
-        level[0] = command_level(steering, choice, heading)
-        if choice:
-            interventions += 1
-        command = level_yaw_rate(level[0], steering.max_turn, steering.n_levels)
-        if record:
-            history.time_s[pings] = t
-            history.pose[pings, 0] = x
-            history.pose[pings, 1] = y
-            history.pose[pings, 2] = heading
-            copy_into(history.belief[pings], belief)
-            copy_into(history.intensity[pings], intensity)
-            copy_into(history.echo[pings], echo)
-            history.action[pings] = choice
-        x, y, heading, travelled = advance(positions, x, y, heading, command, motion,
-                                             limits.interval_s, motion_rng)
-        if record:
-            copy_into(history.positions[pings], positions)
-        pings += 1
-        for k in range(motion.substeps):
-            px, py = positions[k, 0], positions[k, 1]
-            for i in range(n_obstacles):
-                dx, dy = px - ox[i], py - oy[i]
-                reach = closest + contact[i]
-                if reach > 0.0 and dx * dx + dy * dy > reach * reach * (1.0 + 1e-9):
-                    continue                    # farther than the closest approach so far
-                gap = math.hypot(dx, dy) - contact[i]
-                if gap < closest:
-                    closest = gap
-        path += travelled
-        t += limits.interval_s
-        if n_obstacles and closest < 0.0:
-            outcome = _COLLISION
-            break
-        if x >= limits.length_m:
-            outcome = _GOAL
-            break
-        if not (0.0 <= y <= limits.width_m) or x < 0.0:
-            outcome = _LEFT_AREA
-            break
-    return outcome, t, path, closest, interventions, pings, detected
-
-
-@jit
-def episode_loop(limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
+    def run_loop(limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
                  needs_sonar, history, sensor_rng, motion_rng):
-    """:func:`run_loop` with the built-in rules (:func:`fewbeam.avoidance.decide`), cached."""
-    return run_loop(builtin_rule, limits, motion, ping, obstacles, model, state, sectors,
-                    cell_length_m, needs_sonar, history, sensor_rng, motion_rng)
+        """One episode of a policy whose compiled rule is ``rule``; returns (outcome code, time,
+        path, closest approach, interventions, pings, first detection range per obstacle).
+
+        ``limits`` (:class:`~fewbeam.scenario.EpisodeLimits`), ``motion``
+        (:class:`~fewbeam.vehicle.TrueMotion`), ``ping`` (the true sea's
+        :class:`~fewbeam.sonar.PingTables`), ``obstacles``
+        (:class:`~fewbeam.sonar.ObstacleEchoes`), ``model`` and ``state`` (the
+        onboard step's, :mod:`fewbeam.onboard`; the state is overwritten),
+        ``sectors`` (n_sectors, 2) the grid's sector edges, rad.  ``history`` is
+        written where it has room (:func:`new_history`).
+        """
+        n_beams, n_bins = ping.background.shape
+        # every field the loop reads, read once: not per ping (see onboard.update_belief)
+        ox, oy = obstacles.x_m, obstacles.y_m
+        n_obstacles = ox.size
+        record = history.time_s.size > 0
+        belief, predicted, llr, scratch = state.belief, state.predicted, state.llr, state.scratch
+        llr_scratch, level = state.llr_scratch, state.level
+        memory, p_actions, risk = state.memory, state.p_actions, state.risk
+        motion_tables, layout, log_odds_limit = model.motion, model.llr, model.log_odds_limit
+        policy, steering = model.policy, model.steering
+        reset_state(model, state)
+        x, y, heading = limits.start_x_m, limits.start_y_m, limits.start_heading_rad
+        detected = np.full(n_obstacles, np.nan)
+        contact = obstacles.radius_m + limits.vehicle_radius_m
+        closest = math.inf
+        path = 0.0
+        interventions = 0
+        t = 0.0
+        pings = 0
+        outcome = _TIMEOUT
+        intensity = np.zeros((n_beams, n_bins))
+        echo = np.zeros((n_beams, n_bins))
+        positions = np.zeros((motion.substeps, 2))
+        while t < limits.time_limit_s:
+            if needs_sonar:
+                ping_into(intensity, echo, ping, obstacles, x, y, heading, sensor_rng)
+                update_belief(belief, predicted, llr, scratch, llr_scratch, level[0], motion_tables,
+                              layout, log_odds_limit, intensity)
+                if n_obstacles:
+                    _note_detections(detected, belief, x, y, heading, ox, oy, obstacles.radius_m,
+                                     sectors, cell_length_m)
+            choice = rule(policy, belief, heading, x, y, obstacles, memory, p_actions, risk)
+            level[0] = command_level(steering, choice, heading)
+            if choice:
+                interventions += 1
+            command = level_yaw_rate(level[0], steering.max_turn, steering.n_levels)
+            if record:
+                history.time_s[pings] = t
+                history.pose[pings, 0] = x
+                history.pose[pings, 1] = y
+                history.pose[pings, 2] = heading
+                copy_into(history.belief[pings], belief)
+                copy_into(history.intensity[pings], intensity)
+                copy_into(history.echo[pings], echo)
+                history.action[pings] = choice
+            x, y, heading, travelled = advance(positions, x, y, heading, command, motion,
+                                                 limits.interval_s, motion_rng)
+            if record:
+                copy_into(history.positions[pings], positions)
+            pings += 1
+            for k in range(motion.substeps):
+                px, py = positions[k, 0], positions[k, 1]
+                for i in range(n_obstacles):
+                    dx, dy = px - ox[i], py - oy[i]
+                    reach = closest + contact[i]
+                    if reach > 0.0 and dx * dx + dy * dy > reach * reach * (1.0 + 1e-9):
+                        continue                    # farther than the closest approach so far
+                    gap = math.hypot(dx, dy) - contact[i]
+                    if gap < closest:
+                        closest = gap
+            path += travelled
+            t += limits.interval_s
+            if n_obstacles and closest < 0.0:
+                outcome = _COLLISION
+                break
+            if x >= limits.length_m:
+                outcome = _GOAL
+                break
+            if not (0.0 <= y <= limits.width_m) or x < 0.0:
+                outcome = _LEFT_AREA
+                break
+        return outcome, t, path, closest, interventions, pings, detected
+    return run_loop
+
+
+episode_loop = jit(loop_source(builtin_rule))
+"""The episode loop of the built-in rules (:func:`fewbeam.avoidance.decide`), cached on disk."""
 
 
 @functools.cache
@@ -212,12 +216,7 @@ def loop_for(rule):
     built-in rules, else one compiled for ``rule`` (once per process, not cached on disk)."""
     if rule is decide:
         return episode_loop
-
-    def custom_loop(limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
-                    needs_sonar, history, sensor_rng, motion_rng):
-        return run_loop(rule, limits, motion, ping, obstacles, model, state, sectors,
-                        cell_length_m, needs_sonar, history, sensor_rng, motion_rng)
-    return numba.njit(custom_loop)
+    return numba.njit(loop_source(rule))        # (not cached: every rule's loop has one name)
 
 
 @dataclass
@@ -326,4 +325,4 @@ def warm_up() -> None:
 
 
 __all__ = ["POLICIES", "EpisodeResult", "History", "Outcome", "episode_loop", "loop_for",
-           "new_history", "run_episode", "run_loop", "warm_up"]
+           "loop_source", "new_history", "run_episode", "warm_up"]
