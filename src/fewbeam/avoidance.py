@@ -195,6 +195,14 @@ HEADING_ERROR_MAX_RAD = math.radians(120.0)
 """Largest tabulated heading error; larger errors use the last entry."""
 
 
+def _advance_paths(x, y, h, surge_m_s, yaw_rate_rad_s, step_s):
+    """Every sampled path one step on: the exact arc of :func:`nominal_path`, turned into the
+    frame the paths are in (position x, y and heading h, arrays of one shape)."""
+    dx, dy, dh = nominal_path(surge_m_s, yaw_rate_rad_s, step_s)
+    c, s = np.cos(h), np.sin(h)
+    return x + c * dx - s * dy, y + s * dx + c * dy, h + dh
+
+
 def sample_paths(*, surge_m_s: float, surge_std_m_s: float, turn_rate_rad_s: float,
                  yaw_rate_std_rad_s: float, heading_error_rad: float | None,
                  steering_gain_per_s: float, max_turn_rate_rad_s: float, horizon_s: float,
@@ -222,9 +230,7 @@ def sample_paths(*, surge_m_s: float, surge_std_m_s: float, turn_rate_rad_s: flo
             command = steering_yaw_rate(heading_error(h + heading_error_rad),
                                         steering_gain_per_s, max_turn_rate_rad_s)
         w = command + bias
-        dx, dy, dh = nominal_path(v, w, step_s)
-        c, s = np.cos(h), np.sin(h)
-        x, y, h = x + c * dx - s * dy, y + s * dx + c * dy, h + dh
+        x, y, h = _advance_paths(x, y, h, v, w, step_s)
         xs[:, k], ys[:, k], hs[:, k] = x, y, h
     return xs, ys, hs
 
@@ -269,9 +275,7 @@ def sample_reach(*, surge_m_s: float, surge_std_m_s: float, turn_rate_rad_s: flo
         else:
             command = steering_yaw_rate(heading_error(h), steering_gain_per_s,
                                         max_turn_rate_rad_s)
-        dx, dy, dh = nominal_path(v, command + bias, step_s)
-        c, s = np.cos(h), np.sin(h)
-        x, y, h = x + c * dx - s * dy, y + s * dx + c * dy, h + dh
+        x, y, h = _advance_paths(x, y, h, v, command + bias, step_s)
         np.minimum(low_y, y, out=low_y)
         np.maximum(high_y, y, out=high_y)
         np.minimum(low_x, x, out=low_x)

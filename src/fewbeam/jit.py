@@ -172,8 +172,6 @@ def helper(fn=None, *, fastmath=False, error_model="python"):
     """Callable as is from Python, and compiled once per signature for the functions that call
     it (LLVM inlines it there).  For the large parts of a kernel: inlining them as numba IR
     would retype them at every call site, which took most of the first run's compilation.
-    A helper may take a compiled function (a policy's rule) as an argument: it is then
-    compiled once per rule, and the cached kernel that calls it stays cacheable.
     Give the flags of the kernels that call it, so that the arithmetic is the same."""
     def wrap(f):
         return numba.extending.register_jitable(fastmath=fastmath, error_model=error_model)(f)

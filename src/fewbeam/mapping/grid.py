@@ -195,8 +195,8 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
         raise ValueError("no beam can detect the design target at the design range: "
                          "the grid would have no sector")
     # a beam masked at the design range, in all or part of its footprint, hears it nearer
-    cutoffs = np.where(np.isfinite(cutoffs), cutoffs, footprints)
-    cutoffs = np.column_stack([np.minimum(cutoffs[:, 0], footprints[:, 0]),
-                               np.maximum(cutoffs[:, 1], footprints[:, 1])])
+    # (fmin/fmax take the footprint where a beam has no cut-off, NaN)
+    cutoffs = np.column_stack([np.fmin(cutoffs[:, 0], footprints[:, 0]),
+                               np.fmax(cutoffs[:, 1], footprints[:, 1])])
     sectors = sectors_from_cutoffs(cutoffs, footprints)
     return PolarGrid(sectors, length, n_rings, prior)
