@@ -35,6 +35,9 @@ def test_the_step_turns_away_from_an_obstacle_ahead_and_reset_forgets(scenario):
     assert np.all((onboard.belief > 0.0) & (onboard.belief < 1.0))
     # (cells the echo straddles share it: explaining away gives each part of the evidence)
     assert onboard.belief.max() > 0.5
+    cov = onboard.coverage()            # the obstacle's body behind its face
+    assert np.all(cov >= onboard.belief) and np.all(cov <= 1.0)
+    assert (cov > 0.5).sum() > (onboard.belief > 0.5).sum()
     onboard.reset()
     np.testing.assert_array_equal(onboard.belief, scenario.initial_belief())
     assert onboard.yaw_rate_command_rad_s is None

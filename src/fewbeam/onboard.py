@@ -44,6 +44,7 @@ from .avoidance import (
     policy_rule,
 )
 from .jit import copy_into, helper, inline, jit
+from .mapping.coverage import body_extent_table, coverage
 from .mapping.llr import LLRLayout, LLRScratch, llr_into
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
@@ -242,6 +243,7 @@ class OnboardSystem:
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
+        self._bodies = body_extent_table(scenario.grid, scenario.measurement.obstacle_radius_m)
 
     def reset(self) -> None:
         """Back to the initial belief, with no command executed yet."""
@@ -249,8 +251,14 @@ class OnboardSystem:
 
     @property
     def belief(self) -> np.ndarray:
-        """Occupancy probability per cell, shape (n_sectors, n_rings) (the live array)."""
+        """Occupancy probability per cell, shape (n_sectors, n_rings) (the live array): the
+        filtered evidence of each cell's own echoes, which the decision reads."""
         return self._state.belief
+
+    def coverage(self) -> np.ndarray:
+        """P(part of an obstacle covers the cell), shape (n_sectors, n_rings), a new array:
+        the belief with the bodies behind believed faces (:mod:`fewbeam.mapping.coverage`)."""
+        return coverage(self._state.belief, self._bodies)
 
     @property
     def yaw_rate_command_rad_s(self) -> float | None:

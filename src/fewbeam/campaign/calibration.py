@@ -1,10 +1,12 @@
 """How well the onboard belief matches the sea: ``fewbeam calibrate`` (issue 13, part 1).
 
 Each sonar's own policy (``auto``) is run on N maps of the paper's default
-scenario, and at every ping the belief after the update is scored against
-the true obstacles at the true pose.  The belief's grid is the vehicle frame
-at the vehicle's true pose: wherever the onboard motion model has put the
-evidence, that is where the vehicle believes the water to be occupied.
+scenario, and at every ping the belief after the update — its coverage
+marginal (:mod:`fewbeam.mapping.coverage`: the bodies behind believed faces
+included) — is scored against the true obstacles at the true pose.  The
+belief's grid is the vehicle frame at the vehicle's true pose: wherever the
+onboard motion model has put the evidence, that is where the vehicle
+believes the water to be occupied.
 
 Two tallies, per (sonar, sector, 10 m range band):
 
@@ -47,6 +49,7 @@ from tqdm import tqdm  # noqa: E402
 
 from .._config import ConfigError, check_output_directory  # noqa: E402
 from ..episode import Outcome, run_episode, warm_up  # noqa: E402
+from ..mapping.coverage import body_extent_table, coverage  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
 from ..sonar import PRESETS, load_sonar  # noqa: E402
 from .runner import die_with_parent, duration, streams  # noqa: E402
@@ -271,6 +274,7 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
     sc = scenario_of(spec)
     policy = sc.policy("auto")
     tally = Tally.empty(sc.grid)
+    bodies = body_extent_table(sc.grid, sc.measurement.obstacle_radius_m)
     for map_id in map_ids:
         map_rng, sensor, motion = streams(seed, STREAMS_EXPERIMENT, map_id)
         obstacles = sc.obstacles(map_rng)
@@ -278,7 +282,8 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
         history = result.history
         if history["belief"] and history["belief"][0] is not None:
             poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-            score_pings(tally, sc.grid, obstacles, poses, np.stack(history["belief"]))
+            beliefs = coverage(np.stack(history["belief"]), bodies)
+            score_pings(tally, sc.grid, obstacles, poses, beliefs)
         tally.episodes += 1
         tally.outcomes[str(result.outcome)] = tally.outcomes.get(str(result.outcome), 0) + 1
     return tally

@@ -3,7 +3,8 @@
 ``grid``         the polar grid of beam-matched cells and its construction from a sonar;
 ``measurement``  per-cell log-likelihood ratios of a ping;
 ``motion``       the transition operator that propagates belief between pings;
-``update``       the Bayes update in log-odds.
+``update``       the Bayes update in log-odds;
+``coverage``     the belief's coverage marginal: obstacles' bodies behind believed faces.
 """
 
 from .grid import DEFAULT_PRIOR, PolarGrid, grid_for_sonar, sectors_from_cutoffs

@@ -1,0 +1,96 @@
+r"""What the belief says of the obstacles' bodies: the coverage marginal (docs/model.md §4.5).
+
+The filtered belief (:mod:`fewbeam.mapping.update`) holds, per cell, the
+evidence of that cell's own echoes.  Only an obstacle's facing side echoes, and
+the rings behind it lie in its shadow: there no ping can show the body, and
+the filter, which treats cells as independent, lets them fall with every
+quiet ping by as much as ln η (:mod:`fewbeam.mapping.measurement`).  Yet a
+disc whose nearest ring in a sector is j covers, with a probability fixed by
+its geometry, the rings j + 1 … j + ⌈2a/l⌉ behind it too.  The probability
+that cell c (ring i of sector s) is covered is therefore at least
+
+.. math:: \mathrm{cov}_c = \max\Big(p_c,\; \max_{1 \le d \le D} p_{s,\,i-d}\; h_s(d, r_i)\Big),
+
+where h_s(d, r) is the probability that a disc of the assumed radius a whose
+nearest ring in the sector is i − d also covers ring i.  The maximum, not a
+noisy-or, since the candidate faces of one obstacle are one event, and the
+filtered p of the nearer rings, not their coverage, so that a body never
+extends a body.
+
+h is derived from the disc, not fitted.  Across a sector of arc width
+w = r·Δθ, a disc that meets the sector has its centre's lateral offset
+uniform over w + 2a: with probability w/(w + 2a) the centre lies inside the
+sector and the disc spans its whole diameter 2a in range; otherwise the
+centre lies a distance δ ~ U(0, a) outside, and the part inside spans the
+chord 2√(a² − δ²), longer than x with probability √(1 − (x/2a)²).  The disc's
+nearest point lies uniformly within ring i − d (offset U·l), so ring i is
+reached when the span is at least (d − U)·l:
+
+.. math:: h_s(d, r) = \mathrm{E}_U\Big[\tfrac{w}{w+2a}\,[\,(d-U)l \le 2a\,]
+          + \tfrac{2a}{w+2a}\,\sqrt{1 - \big((d-U)l/2a\big)^2}_{+}\Big].
+
+The decision does not read the coverage: it sums q·p over the cells its
+sampled paths sweep, with the paths already grown by the obstacle's radius
+(:mod:`fewbeam.avoidance`), and a coverage would count one obstacle once per
+ring of its body.  The coverage is what the belief says of the sea: what
+``fewbeam calibrate`` scores, and what :meth:`fewbeam.onboard.OnboardSystem.coverage`
+returns.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._validate import check_range
+from .grid import PolarGrid
+
+UNIFORM_POINTS = 16
+"""Midpoint quadrature over the face's offset U within its ring."""
+
+
+def body_extent_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
+    """h: (D + 1, n_sectors, n_rings), h[d, s, i] = P(ring i is covered | the disc's nearest
+    ring in sector s is i − d); h[0] = 1 and D = ⌈2a/l⌉, beyond which a disc reaches no ring.
+
+    ``obstacle_radius_m`` (a) is the radius the vehicle assumes, m; 0 gives D = 0 (no body).
+    """
+    check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
+    a = float(obstacle_radius_m)
+    length = float(grid.cell_length_m)
+    depth = math.ceil(2.0 * a / length) if a > 0.0 else 0
+    table = np.ones((depth + 1,) + grid.shape)
+    if depth == 0:
+        return table
+    width = grid.ring_centres_m[None, :] * np.asarray(grid.sector_widths_rad)[:, None]
+    inside = width / (width + 2.0 * a)                               # (S, N)
+    u = (np.arange(UNIFORM_POINTS) + 0.5) / UNIFORM_POINTS
+    for d in range(1, depth + 1):
+        span = (d - u) * length / (2.0 * a)                          # (d − U)·l / 2a
+        full = np.mean(span <= 1.0)
+        chord = np.mean(np.sqrt(np.clip(1.0 - span * span, 0.0, None)))
+        table[d] = inside * full + (1.0 - inside) * chord
+    return table
+
+
+def coverage(belief: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with
+    :func:`body_extent_table` ``table``: max(p_c, max_d p_{i−d}·h[d, ·, i]), per cell.
+
+    >>> from fewbeam.mapping.grid import PolarGrid
+    >>> grid = PolarGrid(np.array([[-0.1, 0.1]]), 1.0, 10)
+    >>> p = np.full(grid.shape, 0.01); p[0, 3] = 0.98
+    >>> c = coverage(p, body_extent_table(grid, 1.0))
+    >>> c[0, :3].tolist() == [0.01] * 3, bool(c[0, 4] > 0.9), float(c[0, 6])
+    (True, True, 0.01)
+    """
+    belief = np.asarray(belief, dtype=float)
+    if belief.shape[-2:] != table.shape[1:]:
+        raise ValueError(f"belief of cells {belief.shape[-2:]} and a table for "
+                         f"{table.shape[1:]}: not the same grid")
+    out = belief.copy()
+    n = belief.shape[-1]
+    for d in range(1, min(table.shape[0], n)):
+        np.maximum(out[..., d:], belief[..., :n - d] * table[d, :, d:], out=out[..., d:])
+    return out
