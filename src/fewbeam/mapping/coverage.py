@@ -30,9 +30,9 @@ reached when the span is at least (d − U)·l:
           + \tfrac{2a}{w+2a}\,\sqrt{1 - \big((d-U)l/2a\big)^2}_{+}\Big].
 
 The decision does not read the coverage: it sums q·p over the cells its
-sampled paths sweep, with the paths already grown by the obstacle's radius
-(:mod:`fewbeam.avoidance`), and a coverage would count one obstacle once per
-ring of its body.  The coverage is what the belief says of the sea: what
+sampled paths enter (:mod:`fewbeam.avoidance`), and a coverage would count one
+obstacle once for every ring of its body a path crosses, where the filtered
+belief counts it once, at the face.  The coverage is what the belief says of the sea: what
 ``fewbeam calibrate`` scores, and what :meth:`fewbeam.onboard.OnboardSystem.coverage`
 returns.
 """
