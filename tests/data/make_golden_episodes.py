@@ -45,7 +45,7 @@ CASES = {
 }
 
 RECORDED = {("three", "auto", 0), ("default", "auto", 1), ("three-fan", "auto", 2)}
-"""(case, policy, map seed) episodes whose history is pinned (by digest) too."""
+"""(case, policy, map seed) episodes whose history is pinned (digests and summaries) too."""
 
 
 def scenario(sonar: str, spec: dict) -> Scenario:
@@ -64,15 +64,31 @@ def digest(*arrays) -> str:
     return h.hexdigest()
 
 
+SUMMARY_RTOL = 1e-6
+"""Relative tolerance of a :func:`summary`.  Beliefs and pings go through float32 kernels
+that numba compiles for the host processor, and another processor rounds a few of their
+last bits differently: on an AMD EPYC (AVX2) the recorded beliefs and pings of all three
+recorded episodes differed in their bits from those stored on an Intel Xeon, while every
+outcome, time, pose, action and position matched to the bit.  Any change of the model
+moves these sums by far more than 1e-6."""
+
+
+def summary(*arrays) -> list[float]:
+    """Σx, Σx² and Σ ln x over positive arrays (ln x weighs the small values too)."""
+    x = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in arrays])
+    return [float(x.sum()), float((x * x).sum()), float(np.log(x).sum())]
+
+
 def history_digest(history: dict) -> dict:
-    """Digests of what a figure is drawn from: poses, beliefs, pings, actions, positions."""
+    """Digests of what a figure is drawn from: poses, actions, positions (exact), beliefs
+    and pings (:func:`summary`, to :data:`SUMMARY_RTOL`)."""
     beliefs = [b for b in history["belief"] if b is not None]
     pings = [p.intensity for p in history["ping"] if p is not None]
     return {"steps": len(history["time_s"]),
             "time_s": digest(history["time_s"]),
             "pose": digest([tuple(p) for p in history["pose"]]),
-            "belief": digest(*beliefs) if beliefs else None,
-            "ping": digest(*pings) if pings else None,
+            "belief": summary(*beliefs) if beliefs else None,
+            "ping": summary(*pings) if pings else None,
             "action": list(history["action"]),
             "positions": digest(*history["positions"])}
 
