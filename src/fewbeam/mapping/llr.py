@@ -273,8 +273,8 @@ def _cells_blocked(g, const, taps, ell, rel, peak, total, n_p):
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_params, n_mapped,
-                  n_front, log_q, log_prior_odds, limit, out):
+def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, ring_params,
+                  n_mapped, n_front, log_q, log_prior_odds, limit, out):
     """LLR of the mapped cells into ``out``, clamped and masked, from the cell stage.
 
     Λ = peak + ln total − ln Q; Λ̃ = ln[(1 − η) e^Λ + η e^{min(0, F)}], F the largest Λ
@@ -282,13 +282,23 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
     i−1..i+1 of every sector (guards included) but c itself explain c's positive
     evidence with the odds of ``belief`` (the predicted belief; guards: the
     prior's): LLR = ln max(L(1 + O), L + X) − ln(1 + X) where Λ̃ ≥ 0, Λ̃ elsewhere
-    (:mod:`fewbeam.mapping.measurement`).  ``work`` (4, n_sectors, n_pad) and
-    ``rings`` (8, n_pad + 2) are scratch.
+    (:mod:`fewbeam.mapping.measurement`).  ``work`` (4, n_sectors, n_pad),
+    ``work32`` (6, n_pad) float32 and ``rings`` (8, n_pad + 2) are scratch.
 
     Exponentials are of arguments ≤ 0 clamped at −80, so a term more than 80
     nats below its window's largest counts as e^−80 of it: that only lowers
     LLRs that remain above 77 − ln(1 + O) + … ≥ 54 nats, which ``limit`` (≤ 50)
     maps to the same output.
+
+    Every transcendental is taken in a pass of its own over float32 arrays
+    (``work32``): where a float64 value is converted in the same loop, LLVM
+    vectorises it 4 wide or not at all, and a float32 log took 2.1 against
+    0.8 ns per element (measured); the same float32 arguments give the same
+    results, bit for bit.  The largest face Λ of the ``n_front`` nearer rings
+    is a running maximum over windows doubled from one ring (4 passes for
+    11 rings, each reading one slice and writing another, which vectorises;
+    the read-modify-write of 11 shifted slices did not).  Three beams: 31 →
+    16 µs per ping (measured on 483 pings, outputs identical).
 
     Compiled on its own, not inlined into :func:`llr_into`: inlined, its loops
     vectorised worse and the measurement update took twice as long (54 against
@@ -303,32 +313,65 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
     ev = work[1]            # e^{v − R_i}, v = ω + max(Λ̃, 0)
     odds = work[2]          # o = p / (1 − p)
     omega = work[3]         # ω = ln o
-    front = ev              # (first) the largest Λ of the rings up to n_front nearer
+    arg = work32[0]         # float32 arguments and results of the transcendentals, in passes
+    res = work32[1]
+    arg2 = work32[2]
+    res2 = work32[3]
+    arg3 = work32[4]
+    res3 = work32[5]
     for s in range(n_sectors):
         lam = own[s]
         top_s = peak[s]
         tot_s = total[s]
         for n in range(n_pad):
-            lam[n] = top_s[n] - log_q + log_f32(np.float32(tot_s[n]))
+            arg[n] = np.float32(tot_s[n])
+        for n in range(n_pad):
+            res[n] = log_f32(arg[n])
+        for n in range(n_pad):
+            lam[n] = top_s[n] - log_q + res[n]
         face = work[2, s]       # Λ where a face may be heard, −1e30 where not (blanked)
         for n in range(n_pad):
             face[n] = lam[n] * face_heard[n] + (face_heard[n] - 1.0) * 1e30
-        near = front[s]
-        for n in range(n_pad):
-            near[n] = -1e30
-        for j in range(1, min(n_front, n_pad - 1) + 1):
-            dst = near[j:]          # (slices: the compiler vectorises plain indices)
-            src = face[:n_pad - j]
-            for i in range(dst.size):
-                dst[i] = max(dst[i], src[i])
+        # the largest face Λ of the rings 1 … span nearer: windows doubled from 1
+        a = ev[s]
+        b = face
+        span = min(n_front, n_pad - 1)
+        a[0] = -1e30
+        dst = a[1:]
+        src = face[:n_pad - 1]
+        for n in range(dst.size):       # (separate read and write slices: vectorised)
+            dst[n] = src[n]
+        width = 1
+        while 2 * width <= span:
+            for n in range(width):
+                b[n] = a[n]
+            dst = b[width:]
+            hi = a[width:]
+            lo = a[:n_pad - width]
+            for n in range(dst.size):
+                dst[n] = max(hi[n], lo[n])
+            a, b = b, a
+            width *= 2
+        rest = span - width
+        for n in range(rest):
+            b[n] = a[n]
+        dst = b[rest:]
+        hi = a[rest:]
+        lo = a[:n_pad - rest]
+        for n in range(dst.size):
+            dst[n] = max(hi[n], lo[n])
+        near = b
         body_s = log_body[s]
         face_s = log_face[s]
         for n in range(n_pad):
             body = body_s[n] + min(max(near[n], -1e4), 0.0)
             face_term = face_s[n] + lam[n]
-            soft = log_f32(np.float32(1.0) + exp_nonpositive_f32(
-                np.float32(-abs(face_term - body))))
-            lam[n] = max(face_term, body) + soft
+            arg[n] = np.float32(-abs(face_term - body))
+            near[n] = max(face_term, body)
+        for n in range(n_pad):
+            res[n] = log_f32(np.float32(1.0) + exp_nonpositive_f32(arg[n]))
+        for n in range(n_pad):
+            lam[n] = near[n] + res[n]
     prior_odds = math.exp(log_prior_odds)
     for s in range(n_sectors):
         dst_o = odds[s]
@@ -344,14 +387,16 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
             p = min(max(src[n], 1e-30), 1.0 - 1e-12)
             o = p / (1.0 - p)
             dst_o[n] = o
-            dst_w[n] = log_f32(np.float32(o))
+            arg[n] = np.float32(o)
+        for n in range(n_rings):
+            res[n] = log_f32(arg[n])
+        for n in range(n_rings):
+            dst_w[n] = res[n]
     for s in range(n_mapped, n_sectors):
         dst_o = odds[s]
         for n in range(n_rings):
             dst_o[n] = prior_odds
 
-    # Per ring i (at index i + 1; absent rings at both ends and the padding explain
-    # nothing): R = max_s v, E = Σ_s e^{v − R}, Σ_s o.
     top = rings[0]
     sums = rings[1]
     osum = rings[2]
@@ -382,15 +427,17 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
         o = odds[s]
         e_s = ev[s]
         for n in range(n_pad):
-            e = exp_nonpositive_f32(np.float32(w[n] + max(lam[n], 0.0) - top_in[n]))
+            arg[n] = np.float32(w[n] + max(lam[n], 0.0) - top_in[n])
+        for n in range(n_pad):
+            res[n] = exp_nonpositive_f32(arg[n])
+        for n in range(n_pad):
+            e = res[n]
             e_s[n] = e * valid[n]
             sums_in[n] += e * valid[n]
             osum_in[n] += o[n] * valid[n]
     for n in range(n_pad):
         top_in[n] = top_in[n] * valid[n] + (valid[n] - 1.0) * 1e30
 
-    # Per ring: the window's largest M, the neighbouring rings' part of Σ e^{v − M},
-    # the factor of the ring's own, and the neighbouring rings' odds.
     shift = rings[3]
     beside = rings[4]
     here = rings[5]
@@ -423,17 +470,32 @@ def _explain_away(peak, total, belief, work, rings, log_face, log_body, ring_par
                     dst[n] += o_k[n]
         lam = own[s]
         for n in range(n_rings):
+            arg[n] = np.float32(max(beside[n] + same[n] * here[n], 1e-37))
+        for n in range(n_rings):
+            res[n] = log_f32(arg[n])
+        for n in range(n_rings):
             lt = lam[n]
-            terms = beside[n] + same[n] * here[n]
-            log_x = shift[n] + log_f32(np.float32(max(terms, 1e-37)))
-            o_all = obeside[n] + dst[n]
+            log_x = shift[n] + res[n]
             t = max(max(lt, log_x), 0.0)
-            e_l = exp_nonpositive_f32(np.float32(lt - t))
-            e_x = exp_nonpositive_f32(np.float32(log_x - t))
-            e_0 = exp_nonpositive_f32(np.float32(-t))
+            same[n] = log_x                 # (here: ln X)
+            arg[n] = np.float32(lt - t)
+            arg2[n] = np.float32(log_x - t)
+            arg3[n] = np.float32(-t)
+        for n in range(n_rings):
+            res[n] = exp_nonpositive_f32(arg[n])
+            res2[n] = exp_nonpositive_f32(arg2[n])
+            res3[n] = exp_nonpositive_f32(arg3[n])
+        for n in range(n_rings):
+            e_l = res[n]
+            e_x = res2[n]
+            o_all = obeside[n] + dst[n]
             num = max(e_l * (1.0 + o_all), e_l + e_x)
-            explained = log_f32(np.float32(num / (e_0 + e_x)))
-            value = explained if lt >= 0.0 else lt
+            arg[n] = np.float32(num / (res3[n] + e_x))
+        for n in range(n_rings):
+            res[n] = log_f32(arg[n])
+        for n in range(n_rings):
+            lt = lam[n]
+            value = res[n] if lt >= 0.0 else lt
             dst[n] = min(max(value, -limit), limit) * informative[n]
 
 
@@ -474,6 +536,7 @@ class LLRScratch(NamedTuple):
     rel: np.ndarray
     cells: np.ndarray
     rings: np.ndarray
+    work32: np.ndarray
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
@@ -488,7 +551,7 @@ def llr_into(out, intensity, belief, layout, scratch):
     """
     (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
      n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused) = layout
-    x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings = scratch
+    x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32 = scratch
     n_beams, n_bins = intensity.shape
     for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
         dst = x[b * row_width + margin:b * row_width + margin + n_bins]
@@ -543,8 +606,8 @@ def llr_into(out, intensity, belief, layout, scratch):
                 for n in range(n_pad):
                     taps[u, t, n] = x[gather[u, t, n]]
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
-    _explain_away(cells[0], cells[1], belief, cells[2:], rings, log_face, log_body, ring_params,
-                  n_mapped, n_front, log_q, log_prior_odds, limit, out)
+    _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
+                  ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out)
 
 
 def prepare_llr(model, limit: float, *, fused: bool | None = None
@@ -655,7 +718,8 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         loudest = np.zeros(1, dtype=np.float32)
         loud = np.zeros(1, dtype=np.intp)
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
-                         np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)))
+                         np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)),
+                         np.zeros((6, n_pad), dtype=np.float32))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,
                        np.ascontiguousarray(model.inv_background, dtype=float).ravel(),
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
