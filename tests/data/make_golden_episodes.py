@@ -66,17 +66,21 @@ def digest(*arrays) -> str:
 
 SUMMARY_RTOL = 1e-6
 """Relative tolerance of a :func:`summary`.  Beliefs and pings go through float32 kernels
-that numba compiles for the host processor, and another processor rounds a few of their
-last bits differently: on an AMD EPYC (AVX2) the recorded beliefs and pings of all three
-recorded episodes differed in their bits from those stored on an Intel Xeon, while every
-outcome, time, pose, action and position matched to the bit.  Any change of the model
+that numba compiles for the host processor.  On an AMD EPYC (AVX2) the digests of the
+recorded beliefs and pings of all three recorded episodes differed from those stored on
+an Intel Xeon, while every outcome, time, pose, action and position matched to the bit;
+how far the values differed could not be told from a digest.  Any change of the model
 moves these sums by far more than 1e-6."""
 
 
 def summary(*arrays) -> list[float]:
-    """Σx, Σx² and Σ ln x over positive arrays (ln x weighs the small values too)."""
+    """Σx, Σx², Σ ln x and Σ (k/n)·ln x over the arrays' values x_k in order (k = 1 … n):
+    the logarithms weigh the small values too, the last one their order (a mirrored
+    sector, swapped beams or reordered pings change it).  x ≤ 1e-300 counts as 1e-300."""
     x = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in arrays])
-    return [float(x.sum()), float((x * x).sum()), float(np.log(x).sum())]
+    log = np.log(np.maximum(x, 1e-300))
+    order = np.arange(1, x.size + 1) / x.size
+    return [float(x.sum()), float((x * x).sum()), float(log.sum()), float((order * log).sum())]
 
 
 def history_digest(history: dict) -> dict:

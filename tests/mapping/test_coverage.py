@@ -45,8 +45,10 @@ def _body_monte_carlo(grid, sector, ring, depth, rng, n=60000):
     return float(meets[faced, 2 + depth].mean()), int(faced.sum())
 
 
-# reference: the Monte Carlo above (60 000 discs; ±0.027 binomial at 3σ on ~3 000
-# faced discs, plus the strip approximation's error on a curved sector: 0.025 at worst)
+# reference: the Monte Carlo above (60 000 discs, ~3 000 of them faced: ±0.027 binomial
+# at 3σ where h ~ 0.5, ±0.01 where h > 0.95).  Measured on these fixed seeds, at 15, 25
+# and 40 m and d = 1, 3, 5, 7, 9, 10, 11, strip approximation and Monte Carlo noise
+# together differ by 0.025 at most, at d = 10-11 where h ~ 0.4-0.9.
 @pytest.mark.parametrize("sector, range_m", [(1, 15.0), (1, 40.0), (2, 15.0), (2, 40.0)])
 @pytest.mark.parametrize("depth", [1, 5, 9, 11])
 def test_body_table_matches_a_monte_carlo_of_discs(fan_grid, sector, range_m, depth):

@@ -294,11 +294,13 @@ def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, 
     (``work32``): where a float64 value is converted in the same loop, LLVM
     vectorises it 4 wide or not at all, and a float32 log took 2.1 against
     0.8 ns per element (measured); the same float32 arguments give the same
-    results, bit for bit.  The largest face Λ of the ``n_front`` nearer rings
+    results, bit for bit (measured: the LLRs of 1 444 development pings and the
+    beliefs of the three recorded golden episodes, against the loops before
+    this layout).  The largest face Λ of the ``n_front`` (≥ 1) nearer rings
     is a running maximum over windows doubled from one ring (4 passes for
     11 rings, each reading one slice and writing another, which vectorises;
     the read-modify-write of 11 shifted slices did not).  Three beams: 31 →
-    16 µs per ping (measured on 483 pings, outputs identical).
+    16 µs per ping.
 
     Compiled on its own, not inlined into :func:`llr_into`: inlined, its loops
     vectorised worse and the measurement update took twice as long (54 against
@@ -477,7 +479,6 @@ def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, 
             lt = lam[n]
             log_x = shift[n] + res[n]
             t = max(max(lt, log_x), 0.0)
-            same[n] = log_x                 # (here: ln X)
             arg[n] = np.float32(lt - t)
             arg2[n] = np.float32(log_x - t)
             arg3[n] = np.float32(-t)
@@ -638,6 +639,9 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
                          f"{_FUSED_TAPS} taps per point, on cells one bin long; this model has "
                          f"{n_p} x {n_u} points and {n_taps} taps")
     fused = fits if fused is None else bool(fused)
+    if model.n_front < 1:                       # the nearest-face maximum's windows
+        raise ValueError(f"the explaining away needs a face depth n_front of at least one "
+                         f"ring; this model has {model.n_front}")
     lanes = _EXACT_BLOCK if fused else _LANES
     n_pad = -(-n_rings // lanes) * lanes
     ring_params = np.zeros((3, n_pad))
