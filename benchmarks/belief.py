@@ -1,0 +1,203 @@
+"""Diagnostics of the onboard belief behind docs/model.md §4.5: ``python -m benchmarks.belief``.
+
+``behind-faces``  how often the cells d rings behind a face at p ≥ 0.9 are occupied, against
+                  the body table h of :mod:`fewbeam.mapping.coverage` (the faces' own
+                  frequency is the d = 0 column);
+``vanishing``     the `three-fan` starboard side obstacles at 30–50 m that go from shown to
+                  not shown (check b of ``fewbeam calibrate``): whether a second obstacle lies
+                  at their range, which sector's hypothesis wins on their rings under the
+                  point model and under the simulator's own disc echo, and what a pairwise
+                  joint likelihood would give them.
+
+Both run each sonar's own policy on the maps of ``fewbeam calibrate --seed S`` and read only
+public faces of the model (the recorded history, the measurement model's NumPy oracle).
+Figures only; nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from scipy.special import logsumexp
+
+from fewbeam.campaign import calibration as cal
+from fewbeam.episode import run_episode
+from fewbeam.mapping.coverage import body_extent_table
+from fewbeam.world import Obstacles, Pose
+
+FACE_P = 0.9
+"""A face: a cell at p ≥ this whose nearer neighbour in the sector is below it."""
+
+
+def _episodes(sonar: str, maps: int, seed: int):
+    """(scenario, obstacles, history, poses, beliefs, cell distances less radius) per map."""
+    sc = cal.scenario_of(sonar)
+    policy = sc.policy("auto")
+    grid = sc.grid
+    for map_id in range(maps):
+        map_rng, sensor, motion = cal.streams(seed, cal.STREAMS_EXPERIMENT, map_id)
+        obstacles = sc.obstacles(map_rng)
+        history = run_episode(sc, policy, obstacles, sensor, motion, record=True).history
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        dx = obstacles.x_m[None] - poses[:, 0, None]
+        dy = obstacles.y_m[None] - poses[:, 1, None]
+        ch, sh = np.cos(poses[:, 2, None]), np.sin(poses[:, 2, None])
+        forward, left = dx * ch + dy * sh, dy * ch - dx * sh
+        rho, phi = np.hypot(forward, left), np.arctan2(left, forward)
+        dist = cal.cell_distance_m(rho, phi, grid.ring_edges_m, grid.sector_edges_rad)
+        yield (sc, obstacles, history, np.stack(history["belief"]), rho, phi,
+               dist - obstacles.radius_m[None, :, None, None])
+
+
+def behind_faces(sonar: str, maps: int, seed: int) -> None:
+    """Observed frequency of occupied cells d rings behind a face, against h (§4.5)."""
+    sc = cal.scenario_of(sonar)
+    grid = sc.grid
+    table = body_extent_table(grid, sc.measurement.obstacle_radius_m)
+    depth = table.shape[0]
+    count = np.zeros((grid.n_sectors, depth))
+    occupied = np.zeros_like(count)
+    expected = np.zeros_like(count)
+    band = (grid.ring_centres_m >= 10.0) & (grid.ring_centres_m < 50.0)
+    for _, _, _, beliefs, _, _, gap in _episodes(sonar, maps, seed):
+        occ = (gap <= grid.cell_length_m).any(axis=1)
+        for s in range(grid.n_sectors):
+            b = beliefs[:, s]
+            face = b >= FACE_P
+            face[:, 1:] &= b[:, :-1] < FACE_P
+            ping, ring = np.nonzero(face & band[None])
+            for d in range(depth):
+                ok = ring + d < grid.n_rings
+                count[s, d] += ok.sum()
+                occupied[s, d] += occ[ping[ok], s, ring[ok] + d].sum()
+                expected[s, d] += table[d, s, ring[ok] + d].sum()
+    print(f"{sonar}: cells d rings behind a face at p ≥ {FACE_P} (10–50 m, {maps} maps, "
+          f"seed {seed}); observed / h")
+    for s in range(grid.n_sectors):
+        n = np.maximum(count[s], 1)
+        print(f"  sector {s} ({int(count[s, 0])} faces): observed "
+              + " ".join(f"{v:.2f}" for v in occupied[s] / n))
+        print(f"  {'':>{len(str(s)) + 8}}{'':>{len(str(int(count[s, 0]))) + 9}}h        "
+              + " ".join(f"{v:.2f}" for v in expected[s] / n))
+
+
+def _disc_evidence(sc, x, sector, ring, bearing_points=4, range_points=2):
+    """Λ of a disc of the assumed radius and TS whose nearest point is in the cell (the
+    simulator's own echo of it as the hypothesis), over the same quadrature as §4.2."""
+    est, grid = sc.measurement.estimate, sc.grid
+    radius, ts = sc.measurement.obstacle_radius_m, sc.measurement.target_strength_db
+    background = np.asarray(est.background)
+    low, high = grid.sector_edges_rad[sector]
+    rng = np.random.default_rng(0)
+    ells = []
+    for p in range(bearing_points):
+        phi = low + (high - low) * (p + 0.5) / bearing_points
+        for u in range(range_points):
+            nearest = grid.ring_edges_m[ring] + grid.cell_length_m * (u + 0.5) / range_points
+            centre = nearest + radius
+            disc = Obstacles([centre * np.cos(phi)], [centre * np.sin(phi)], radius, ts)
+            snr = est.ping(Pose(0.0, 0.0, 0.0), disc, rng).echo_intensity / background
+            ells.append(float(np.sum(snr / (1.0 + snr) * x - np.log1p(snr))))
+    return logsumexp(ells) - np.log(len(ells))
+
+
+def _pairwise_interaction(model, x, first, second):
+    """ℓ of both cells' echoes summed per tap, at their best quadrature points, less the two
+    alone: 0 where their taps are apart, −min(ℓ) where one hides the other."""
+    n_sectors, n_p, n_u = model.quadrature_shape
+    g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
+    snr = g / np.clip(1.0 - g, 1e-300, None)
+    const = model.const.reshape(n_sectors, n_p, n_u, -1)
+    taps = []
+    for s, n in (first, second):
+        ell = (np.einsum("put,ut->pu", g[s, :, :, :, n], x[model.gather[:, :, n]])
+               + const[s, :, :, n])
+        p, u = np.unravel_index(ell.argmax(), ell.shape)
+        tap: dict[int, float] = {}
+        for k, v in zip(model.gather[u, :, n].tolist(), snr[s, p, u, :, n].tolist(),
+                        strict=True):
+            tap[k] = tap.get(k, 0.0) + v            # (a bin read twice: its SNRs add)
+        taps.append(tap)
+    joint = dict(taps[0])
+    for k, v in taps[1].items():
+        joint[k] = joint.get(k, 0.0) + v
+
+    def ell_of(tap):
+        s = np.array(list(tap.values()))
+        return float(np.sum(s / (1.0 + s) * x[list(tap.keys())] - np.log1p(s)))
+    return ell_of(joint) - ell_of(taps[0]) - ell_of(taps[1])
+
+
+def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> None:
+    """The side obstacles of `three-fan` that go from shown to not shown at 30–50 m."""
+    rows = []
+    for sc, obstacles, history, beliefs, rho, phi, gap in _episodes("three-fan", maps, seed):
+        model, grid = sc.measurement, sc.grid
+        touches = gap <= grid.cell_length_m
+        shown = np.where(touches, beliefs[:, None], -1.0).max(axis=(2, 3)) >= cal.SHOWN_P
+        nearest = rho - obstacles.radius_m[None]
+        where, _ = grid.locate(np.maximum(nearest, 0.0), phi)
+        for p in range(1, len(beliefs)):
+            for k in range(obstacles.count):
+                if not (where[p, k] == sector and 30.0 <= nearest[p, k] < 50.0
+                        and shown[p - 1, k] and not shown[p, k]):
+                    continue
+                intensity = history["ping"][p].intensity
+                x = (intensity * model.inv_background).ravel()
+                own = model.own_evidence(intensity)
+                llr = model.llr_reference(intensity, beliefs[p - 1])
+                cells = touches[p, k, sector]
+                mine = int(np.flatnonzero(cells)[np.argmax(own[sector][cells])])
+                rings = range(max(mine - 2, 0), min(mine + 3, grid.n_rings))
+                window = [(s, n) for s in range(own.shape[0]) if s != sector
+                          for n in (mine - 1, mine, mine + 1) if 0 <= n < grid.n_rings]
+                rival = max(window, key=lambda sn: own[sn])
+                second = [j for j in range(obstacles.count)
+                          if j != k and abs(nearest[p, j] - nearest[p, k]) < near_m]
+                disc = {s: max(_disc_evidence(sc, x.reshape(intensity.shape), s, n)
+                               for n in rings) for s in (sector, 1)}
+                interaction = _pairwise_interaction(model, x, (sector, mine), rival)
+                odds = (beliefs[p - 1][rival] / (1.0 - beliefs[p - 1][rival])
+                        if rival[0] < grid.n_sectors else np.exp(model.log_prior_odds))
+                own_c, own_k = own[sector, mine], own[rival]
+                pairwise = (np.logaddexp(own_c, np.log(odds) + own_c + own_k + interaction)
+                            - np.logaddexp(0.0, np.log(odds) + own_k))
+                rows.append((llr[sector][cells].max(), own_c, own_k, rival[0], bool(second),
+                             max(own[1][n] for n in rings) - max(own[sector][n] for n in rings),
+                             disc[1] - disc[sector], pairwise))
+    if not rows:
+        print("no vanishing side obstacles on these maps")
+        return
+    a = np.array(rows, dtype=float)
+    print(f"three-fan sector {sector}, 30–50 m, {maps} maps, seed {seed}: {len(a)} obstacles went "
+          f"from shown to not shown")
+    print(f"  a second obstacle within {near_m:g} m of its range: {int(a[:, 4].sum())}")
+    print(f"  its LLR below 1 nat: {int((a[:, 0] < 1).sum())}; "
+          f"its median Λ̃ {np.median(a[:, 1]):.0f}")
+    print(f"  a rival in the window with the larger Λ̃: {int((a[:, 2] > a[:, 1]).sum())} "
+          f"(the centre: {int(((a[:, 2] > a[:, 1]) & (a[:, 3] == 1)).sum())})")
+    print(f"  centre over its sector on its rings, point model: median {np.median(a[:, 5]):.0f} "
+          f"nats (> 0 in {int((a[:, 5] > 0).sum())}); disc echo: median {np.median(a[:, 6]):.0f} "
+          f"(> 0 in {int((a[:, 6] > 0).sum())})")
+    print(f"  pairwise joint likelihood's LLR: median {np.median(a[:, 7]):.1f} nats, ≥ 0 in "
+          f"{int((a[:, 7] >= 0).sum())}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("what", choices=("behind-faces", "vanishing"))
+    parser.add_argument("--sonar", default="three-fan", help="behind-faces: a preset [three-fan]")
+    parser.add_argument("--maps", type=int, default=100, help="maps [100]")
+    parser.add_argument("--seed", type=int, default=1000,
+                        help="campaign seed [1000, the development seed]")
+    args = parser.parse_args()
+    if args.what == "behind-faces":
+        behind_faces(args.sonar, args.maps, args.seed)
+    else:
+        vanishing(args.maps, args.seed)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
