@@ -40,11 +40,7 @@ def _episodes(sonar: str, maps: int, seed: int):
         obstacles = sc.obstacles(map_rng)
         history = run_episode(sc, policy, obstacles, sensor, motion, record=True).history
         poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-        dx = obstacles.x_m[None] - poses[:, 0, None]
-        dy = obstacles.y_m[None] - poses[:, 1, None]
-        ch, sh = np.cos(poses[:, 2, None]), np.sin(poses[:, 2, None])
-        forward, left = dx * ch + dy * sh, dy * ch - dx * sh
-        rho, phi = np.hypot(forward, left), np.arctan2(left, forward)
+        rho, phi = cal.obstacle_bearings(obstacles, poses)
         dist = cal.cell_distance_m(rho, phi, grid.ring_edges_m, grid.sector_edges_rad)
         yield (sc, obstacles, history, np.stack(history["belief"]), rho, phi,
                dist - obstacles.radius_m[None, :, None, None])

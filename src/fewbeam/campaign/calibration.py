@@ -160,6 +160,16 @@ def cell_distance_m(range_m, azimuth_rad, ring_edges_m, sector_edges_rad) -> np.
     return np.where(inside, radial, np.sqrt(edge_sq))
 
 
+def obstacle_bearings(obstacles, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Range (m) and azimuth (rad, vehicle frame, positive to port) of every obstacle's centre
+    from every pose (n, 3: x, y, heading), each of shape (n, n_obstacles)."""
+    dx = obstacles.x_m[None, :] - poses[:, 0, None]
+    dy = obstacles.y_m[None, :] - poses[:, 1, None]
+    ch, sh = np.cos(poses[:, 2, None]), np.sin(poses[:, 2, None])
+    forward, left = dx * ch + dy * sh, dy * ch - dx * sh
+    return np.hypot(forward, left), np.arctan2(left, forward)
+
+
 def probability_bin(p) -> np.ndarray:
     """Index of the :data:`PROBABILITY_EDGES` bin of each probability (1 in the last bin)."""
     k = np.searchsorted(PROBABILITY_EDGES, np.asarray(p, dtype=float), side="right") - 1
@@ -225,11 +235,7 @@ def score_pings(tally: Tally, grid, obstacles, poses: np.ndarray, beliefs: np.nd
         belief = beliefs[start:start + PING_CHUNK]
         n = len(pose)
         if obstacles.count:
-            dx = obstacles.x_m[None, :] - pose[:, 0, None]
-            dy = obstacles.y_m[None, :] - pose[:, 1, None]
-            ch, sh = np.cos(pose[:, 2, None]), np.sin(pose[:, 2, None])
-            forward, left = dx * ch + dy * sh, dy * ch - dx * sh
-            rho, phi = np.hypot(forward, left), np.arctan2(left, forward)
+            rho, phi = obstacle_bearings(obstacles, pose)
             dist = cell_distance_m(rho, phi, grid.ring_edges_m, grid.sector_edges_rad)
             touches = dist <= grown[None, :, None, None]
             occupied = touches.any(axis=1)

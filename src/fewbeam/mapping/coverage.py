@@ -50,6 +50,11 @@ UNIFORM_POINTS = 16
 """Midpoint quadrature over the face's offset U within its ring."""
 
 
+def body_rings(obstacle_radius_m: float, cell_length_m: float) -> int:
+    """D = ⌈2a/l⌉: the rings behind its nearest one that a disc of radius a may still cover."""
+    return math.ceil(2.0 * obstacle_radius_m / cell_length_m)
+
+
 def body_extent_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
     """h: (D + 1, n_sectors, n_rings), h[d, s, i] = P(ring i is covered | the disc's nearest
     ring in sector s is i − d); h[0] = 1 and D = ⌈2a/l⌉, beyond which a disc reaches no ring.
@@ -59,7 +64,7 @@ def body_extent_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
     check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
     a = float(obstacle_radius_m)
     length = float(grid.cell_length_m)
-    depth = math.ceil(2.0 * a / length) if a > 0.0 else 0
+    depth = body_rings(a, length)
     table = np.ones((depth + 1,) + grid.shape)
     if depth == 0:
         return table

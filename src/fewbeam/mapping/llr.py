@@ -343,26 +343,21 @@ def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, 
         src = face[:n_pad - 1]
         for n in range(dst.size):       # (separate read and write slices: vectorised)
             dst[n] = src[n]
-        width = 1
-        while 2 * width <= span:
-            for n in range(width):
+        width = 1                       # a holds the window 1 … width
+        while True:                     # shifts 1, 2, 4, … then the rest, span − width
+            shift = width if 2 * width <= span else span - width
+            for n in range(shift):
                 b[n] = a[n]
-            dst = b[width:]
-            hi = a[width:]
-            lo = a[:n_pad - width]
+            dst = b[shift:]
+            hi = a[shift:]
+            lo = a[:n_pad - shift]
             for n in range(dst.size):
                 dst[n] = max(hi[n], lo[n])
             a, b = b, a
+            if shift < width:
+                break
             width *= 2
-        rest = span - width
-        for n in range(rest):
-            b[n] = a[n]
-        dst = b[rest:]
-        hi = a[rest:]
-        lo = a[:n_pad - rest]
-        for n in range(dst.size):
-            dst[n] = max(hi[n], lo[n])
-        near = b
+        near = a
         body_s = log_body[s]
         face_s = log_face[s]
         for n in range(n_pad):

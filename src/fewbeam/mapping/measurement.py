@@ -55,6 +55,7 @@ from scipy.special import logsumexp
 
 from .._validate import check_range
 from ..sonar import PingSimulator
+from .coverage import body_rings
 from .grid import PolarGrid
 from .llr import LLRLayout, LLRScratch, llr_into, new_llr_scratch, prepare_llr
 
@@ -235,7 +236,7 @@ class MeasurementModel:
         eta = np.clip(eta, 1e-12, 1.0 - 1e-12)
         self.log_body = np.log(eta)
         self.log_face = np.log1p(-eta)
-        self.n_front = max(1, math.ceil(2.0 * self.obstacle_radius_m / grid.cell_length_m))
+        self.n_front = max(1, body_rings(self.obstacle_radius_m, grid.cell_length_m))
         self._layout = None                   # the compiled kernel's layout, on first use
 
     def layout(self) -> tuple[LLRLayout, LLRScratch]:
