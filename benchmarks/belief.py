@@ -7,7 +7,12 @@
                   not shown (check b of ``fewbeam calibrate``): whether a second obstacle lies
                   at their range, which sector's hypothesis wins on their rings under the
                   point model and under the simulator's own disc echo, and what a pairwise
-                  joint likelihood would give them.
+                  joint likelihood would give them;
+``retention``     what the motion model alone does to a face nobody re-confirms: one cell at
+                  p = 0.99, 40 m ahead, predicted straight for 12 pings by the onboard
+                  operator, against a Monte Carlo of points uniform in that cell moved by the
+                  same motion distribution without re-spreading them over their cell at
+                  every ping (the largest belief of one cell, per sector and ping).
 
 Both run each sonar's own policy on the maps of ``fewbeam calibrate --seed S`` and read only
 public faces of the model (the recorded history, the measurement model's NumPy oracle).
@@ -180,16 +185,62 @@ def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> 
           f"{int((a[:, 7] >= 0).sum())}")
 
 
+def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int = 200_000,
+              seed: int = 0) -> None:
+    """The largest belief of one cell after k pings of prediction: operator against exact."""
+    from fewbeam.scenario import YAW_LEVELS
+
+    sc = cal.scenario_of(sonar)
+    grid = sc.grid
+    op = sc.operator(YAW_LEVELS // 2)           # the straight command's yaw-rate level
+    tau = sc.sonar.ping_interval_s
+    v, sv = sc.vehicle.surge_m_s, sc.vehicle.assumed_surge_std_m_s
+    sw = sc.vehicle.assumed_yaw_rate_std_rad_s
+    ring = int(range_m / grid.cell_length_m)
+    rng = np.random.default_rng(seed)
+    print(f"{sonar}: one cell at p = 0.99, ring {ring} ({grid.ring_edges_m[ring]:.1f} m), "
+          f"{pings} pings straight at {v:.3f} m/s, assumed σ_v = {sv} m/s, σ_ω = {sw} rad/s")
+    print("largest belief of one cell of the sector (operator = the onboard prediction; exact = "
+          "points moved by the same motion, not re-spread)")
+    zero = np.zeros(grid.shape)
+    for sector in range(grid.n_sectors):
+        belief = np.zeros(grid.shape)
+        belief[sector, ring] = 0.99
+        kept = []
+        for _ in range(pings):                  # M·b: the prediction less its entering prior
+            belief = op.predict(belief) - op.predict(zero)
+            kept.append(belief[sector].max())
+        lo, hi = grid.sector_edges_rad[sector]
+        r0, r1 = grid.ring_edges_m[ring], grid.ring_edges_m[ring + 1]
+        r = np.sqrt(rng.uniform(r0 ** 2, r1 ** 2, points))     # uniform by area
+        theta = rng.uniform(lo, hi, points)
+        x, y = r * np.cos(theta), r * np.sin(theta)
+        exact = []
+        for _ in range(pings):
+            x = x - (v + sv * rng.standard_normal(points)) * tau
+            turn = sw * tau * rng.standard_normal(points)
+            x, y = x * np.cos(turn) + y * np.sin(turn), -x * np.sin(turn) + y * np.cos(turn)
+            s, i = grid.locate(np.hypot(x, y), np.arctan2(y, x))
+            inside = s == sector
+            counts = np.bincount(i[inside], minlength=grid.n_rings)
+            exact.append(0.99 * counts.max() / points)
+        print(f"  sector {sector} operator " + " ".join(f"{p:.2f}" for p in kept))
+        print(f"  sector {sector} exact    " + " ".join(f"{p:.2f}" for p in exact))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("what", choices=("behind-faces", "vanishing"))
-    parser.add_argument("--sonar", default="three-fan", help="behind-faces: a preset [three-fan]")
+    parser.add_argument("what", choices=("behind-faces", "vanishing", "retention"))
+    parser.add_argument("--sonar", default="three-fan",
+                        help="behind-faces, retention: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
     args = parser.parse_args()
     if args.what == "behind-faces":
         behind_faces(args.sonar, args.maps, args.seed)
+    elif args.what == "retention":
+        retention(args.sonar)
     else:
         vanishing(args.maps, args.seed)
     return 0
