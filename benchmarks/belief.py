@@ -8,6 +8,14 @@
                   at their range, which sector's hypothesis wins on their rings under the
                   point model and under the simulator's own disc echo, and what a pairwise
                   joint likelihood would give them;
+``sectors``       per sector at 20–50 m, the filtered belief's and the coverage's reliability
+                  in a few bins, and the coverage's body-only cells (coverage in [0.1, 0.5)
+                  where the filtered belief is below 0.1): what they predict and how often
+                  they are occupied;
+``joint``         for the cells that gain ≥ 1 nat at 20–50 m (`three-fan`), the likelihood of
+                  both the cell's point and its strongest rival's (echoes summed per bin,
+                  averaged over both quadratures) against the rival's alone, occupied cells
+                  and ghosts apart;
 ``retention``     what the motion model alone does to a face nobody re-confirms: one cell at
                   p = 0.99, 40 m ahead, predicted straight for 12 pings by the onboard
                   operator, against a Monte Carlo of points uniform in that cell moved by the
@@ -28,7 +36,7 @@ from scipy.special import logsumexp
 
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
-from fewbeam.mapping.coverage import body_extent_table
+from fewbeam.mapping.coverage import body_extent_table, coverage
 from fewbeam.world import Obstacles, Pose
 
 FACE_P = 0.9
@@ -185,6 +193,117 @@ def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> 
           f"{int((a[:, 7] >= 0).sum())}")
 
 
+def sectors(sonar: str, maps: int, seed: int) -> None:
+    """Reliability of the filtered belief and of the coverage per sector, 20–50 m."""
+    sc = cal.scenario_of(sonar)
+    grid = sc.grid
+    table = body_extent_table(grid, sc.measurement.obstacle_radius_m)
+    band = (grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0)
+    bins = ((0.01, 0.1), (0.1, 0.5), (0.5, 0.9), (0.99, 1.0 + 1e-12))
+    tally = np.zeros((grid.n_sectors, 3, len(bins), 3))      # (count, occupied, Σp)
+    for _, _, _, beliefs, _, _, gap in _episodes(sonar, maps, seed):
+        cov = coverage(beliefs, table)
+        occ = (gap <= grid.cell_length_m).any(axis=1)
+        for s in range(grid.n_sectors):
+            p, c, o = beliefs[:, s, band], cov[:, s, band], occ[:, s, band]
+            body = (p < 0.1)
+            for k, (lo, hi) in enumerate(bins):
+                for kind, x, extra in ((0, p, True), (1, c, True), (2, c, body)):
+                    m = (x >= lo) & (x < hi) & extra
+                    tally[s, kind, k] += (m.sum(), o[m].sum(), x[m].sum())
+    print(f"{sonar}, {maps} maps, seed {seed}, 20–50 m: cell-pings, mean p → occupied frequency")
+    names = ("filtered", "coverage", "body only")
+    for s in range(grid.n_sectors):
+        for kind, name in enumerate(names):
+            cells = []
+            for k, (lo, hi) in enumerate(bins):
+                n, occupied, total = tally[s, kind, k]
+                if n and not (kind == 2 and lo != 0.1):
+                    cells.append(f"[{lo:g}, {min(hi, 1):g}) {int(n)}: {total / n:.3f} → "
+                                 f"{occupied / n:.3f}")
+            print(f"  sector {s} {name:9s}  " + "   ".join(cells))
+
+
+def _point_taps(model, snr, sector, ring):
+    """Per quadrature point of a cell, its echo's SNR per bin (a bin read twice adds)."""
+    _, n_p, n_u = model.quadrature_shape
+    points = []
+    for p in range(n_p):
+        for u in range(n_u):
+            tap: dict[int, float] = {}
+            for k, v in zip(model.gather[u, :, ring].tolist(),
+                            snr[sector, p, u, :, ring].tolist(), strict=True):
+                tap[k] = tap.get(k, 0.0) + v
+            points.append(tap)
+    return points
+
+
+def joint(maps: int, seed: int) -> None:
+    """Two point hypotheses against one, for the cells that gain evidence (`three-fan`)."""
+    rows, centre_rows = [], []
+    for sc, _, history, beliefs, _, _, gap in _episodes("three-fan", maps, seed):
+        model, grid = sc.measurement, sc.grid
+        n_sectors, n_p, n_u = model.quadrature_shape
+        g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
+        snr = g / np.clip(1.0 - g, 1e-300, None)
+        occ = (gap <= grid.cell_length_m).any(axis=1)
+        band = np.flatnonzero((grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0))
+        for p in range(1, len(beliefs)):
+            intensity = history["ping"][p].intensity
+            x = (intensity * model.inv_background).ravel()
+            prev = np.clip(beliefs[p - 1], 1e-300, 1.0 - 1e-16)
+            own = model.own_evidence(intensity)
+            llr = model.llr_reference(intensity, beliefs[p - 1])
+            omega = np.full(own.shape, model.log_prior_odds)
+            omega[:grid.n_sectors] = np.log(prev) - np.log1p(-prev)
+            for s in range(grid.n_sectors):
+                for n in band:
+                    if llr[s, n] < 1.0:
+                        continue
+                    window = [(k, m) for k in range(own.shape[0]) for m in (n - 1, n, n + 1)
+                              if 0 <= m < grid.n_rings and (k, m) != (s, n)]
+                    rival = max(window, key=lambda w: omega[w] + max(own[w], 0.0))
+                    if own[rival] <= 0.0:
+                        continue
+                    both = []
+                    for a in _point_taps(model, snr, s, n):
+                        for b in _point_taps(model, snr, *rival):
+                            t = dict(a)
+                            for key, v in b.items():
+                                t[key] = t.get(key, 0.0) + v
+                            v = np.array(list(t.values()))
+                            both.append(float(np.sum(v / (1.0 + v) * x[list(t.keys())]
+                                                     - np.log1p(v))))
+                    rows.append((s, occ[p, s, n], rival[0] == s,
+                                 logsumexp(both) - np.log(len(both)) - own[rival]))
+                    if s == 1:                  # the centre against the best side cell
+                        side = max(((k, m) for k in (0, 2) for m in (n - 1, n, n + 1)
+                                    if 0 <= m < grid.n_rings), key=lambda w: own[w])
+                        xs = x.reshape(intensity.shape)
+                        centre_rows.append((occ[p, s, n], own[s, n] - own[side],
+                                            _disc_evidence(sc, xs, s, n)
+                                            - _disc_evidence(sc, xs, *side), prev[side]))
+    a = np.array(rows, dtype=float)
+    print(f"three-fan, {maps} maps, seed {seed}: {len(a)} cell-pings gaining ≥ 1 nat at 20–50 m; "
+          "ln L(both) − ln L(rival alone), point model")
+    for s in range(3):
+        for o, name in ((1, "occupied"), (0, "ghost")):
+            m = (a[:, 0] == s) & (a[:, 1] == o)
+            if m.any():
+                print(f"  sector {s} {name:8s} {int(m.sum()):6d}: median {np.median(a[m, 3]):7.1f} "
+                      f"nats (rival in the same sector {np.mean(a[m, 2]):.0%})")
+    c = np.array(centre_rows, dtype=float)
+    print("the centre cells among them: Λ of the centre cell less the best side cell's (±1 ring), "
+          "point model and the simulator's disc echo")
+    for o, name in ((1, "occupied"), (0, "ghost")):
+        m = c[:, 0] == o
+        if m.any():
+            print(f"  {name:8s} {int(m.sum()):6d}: point median {np.median(c[m, 1]):6.1f} "
+                  f"(> 0 in {np.mean(c[m, 1] > 0):.0%}), disc median {np.median(c[m, 2]):6.1f} "
+                  f"(> 0 in {np.mean(c[m, 2] > 0):.0%}); that side cell's predicted p: median "
+                  f"{np.median(c[m, 3]):.2g}")
+
+
 def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int = 200_000,
               seed: int = 0) -> None:
     """The largest belief of one cell after k pings of prediction: operator against exact."""
@@ -230,9 +349,10 @@ def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("what", choices=("behind-faces", "vanishing", "retention"))
+    parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
+                                         "retention"))
     parser.add_argument("--sonar", default="three-fan",
-                        help="behind-faces, retention: a preset [three-fan]")
+                        help="behind-faces, sectors, retention: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
@@ -241,6 +361,10 @@ def main() -> int:
         behind_faces(args.sonar, args.maps, args.seed)
     elif args.what == "retention":
         retention(args.sonar)
+    elif args.what == "sectors":
+        sectors(args.sonar, args.maps, args.seed)
+    elif args.what == "joint":
+        joint(args.maps, args.seed)
     else:
         vanishing(args.maps, args.seed)
     return 0
