@@ -22,8 +22,9 @@
                   same motion distribution without re-spreading them over their cell at
                   every ping (the largest belief of one cell, per sector and ping).
 
-Both run each sonar's own policy on the maps of ``fewbeam calibrate --seed S`` and read only
-public faces of the model (the recorded history, the measurement model's NumPy oracle).
+Each runs each sonar's own policy on the maps of ``fewbeam calibrate --seed S`` and reads only
+public faces of the model (the recorded history, the measurement model's NumPy oracle); a ping
+is explained against the belief it was measured against (:func:`predicted_beliefs`).
 Figures only; nothing is asserted.
 """
 
@@ -31,9 +32,11 @@ from __future__ import annotations
 
 import argparse
 
+import numba
 import numpy as np
 from scipy.special import logsumexp
 
+from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
 from fewbeam.mapping.coverage import body_extent_table, coverage
@@ -41,6 +44,30 @@ from fewbeam.world import Obstacles, Pose
 
 FACE_P = 0.9
 """A face: a cell at p ≥ this whose nearer neighbour in the sector is below it."""
+
+
+@numba.njit
+def _level(steering, choice, heading):
+    return command_level(steering, choice, heading)
+
+
+def predicted_beliefs(sc, policy, history) -> np.ndarray:
+    """The belief each recorded ping was measured against: the previous ping's posterior
+    moved by the motion model with the yaw-rate level then commanded (the first ping's:
+    the initial belief, which the onboard step does not predict).
+
+    The grid moves with the vehicle (≈ 3.5 rings a ping at 5 kn), so the previous
+    posterior itself is the wrong prior for a ping: its rings are not the ping's.
+    """
+    steering = sc.steering(policy)
+    names = [a.name for a in policy.actions]
+    beliefs = history["belief"]
+    out = [sc.initial_belief()]
+    for p in range(1, len(beliefs)):
+        level = _level(steering, names.index(history["action"][p - 1]),
+                       history["pose"][p - 1].heading_rad)
+        out.append(sc.operator(int(level)).predict(beliefs[p - 1]))
+    return np.stack(out)
 
 
 def _episodes(sonar: str, maps: int, seed: int):
@@ -143,6 +170,7 @@ def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> 
     rows = []
     for sc, obstacles, history, beliefs, rho, phi, gap in _episodes("three-fan", maps, seed):
         model, grid = sc.measurement, sc.grid
+        prior = predicted_beliefs(sc, sc.policy("auto"), history)
         touches = gap <= grid.cell_length_m
         shown = np.where(touches, beliefs[:, None], -1.0).max(axis=(2, 3)) >= cal.SHOWN_P
         nearest = rho - obstacles.radius_m[None]
@@ -155,7 +183,7 @@ def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> 
                 intensity = history["ping"][p].intensity
                 x = (intensity * model.inv_background).ravel()
                 own = model.own_evidence(intensity)
-                llr = model.llr_reference(intensity, beliefs[p - 1])
+                llr = model.llr_reference(intensity, prior[p])
                 cells = touches[p, k, sector]
                 mine = int(np.flatnonzero(cells)[np.argmax(own[sector][cells])])
                 rings = range(max(mine - 2, 0), min(mine + 3, grid.n_rings))
@@ -167,7 +195,7 @@ def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> 
                 disc = {s: max(_disc_evidence(sc, x.reshape(intensity.shape), s, n)
                                for n in rings) for s in (sector, 1)}
                 interaction = _pairwise_interaction(model, x, (sector, mine), rival)
-                odds = (beliefs[p - 1][rival] / (1.0 - beliefs[p - 1][rival])
+                odds = (prior[p][rival] / (1.0 - prior[p][rival])
                         if rival[0] < grid.n_sectors else np.exp(model.log_prior_odds))
                 own_c, own_k = own[sector, mine], own[rival]
                 pairwise = (np.logaddexp(own_c, np.log(odds) + own_c + own_k + interaction)
@@ -243,6 +271,7 @@ def joint(maps: int, seed: int) -> None:
     rows, centre_rows = [], []
     for sc, _, history, beliefs, _, _, gap in _episodes("three-fan", maps, seed):
         model, grid = sc.measurement, sc.grid
+        prior = predicted_beliefs(sc, sc.policy("auto"), history)
         n_sectors, n_p, n_u = model.quadrature_shape
         g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
         snr = g / np.clip(1.0 - g, 1e-300, None)
@@ -251,9 +280,9 @@ def joint(maps: int, seed: int) -> None:
         for p in range(1, len(beliefs)):
             intensity = history["ping"][p].intensity
             x = (intensity * model.inv_background).ravel()
-            prev = np.clip(beliefs[p - 1], 1e-300, 1.0 - 1e-16)
+            prev = np.clip(prior[p], 1e-300, 1.0 - 1e-16)
             own = model.own_evidence(intensity)
-            llr = model.llr_reference(intensity, beliefs[p - 1])
+            llr = model.llr_reference(intensity, prior[p])
             omega = np.full(own.shape, model.log_prior_odds)
             omega[:grid.n_sectors] = np.log(prev) - np.log1p(-prev)
             for s in range(grid.n_sectors):
