@@ -15,7 +15,11 @@
 ``joint``         for the cells that gain ≥ 1 nat at 20–50 m (`three-fan`), the likelihood of
                   both the cell's point and its strongest rival's (echoes summed per bin,
                   averaged over both quadratures) against the rival's alone, occupied cells
-                  and ghosts apart;
+                  and ghosts apart; and for the centre cells among them, their Λ against the
+                  best side cell's, with a point or a disc, at 4 and at 16 bearings;
+``localise``      per ping, whether a side obstacle's own cell has the largest Λ among every
+                  sector's rings around its nearest point, with the point model and the
+                  simulator's disc echo, at 4 and at 16 bearings per sector;
 ``retention``     what the motion model alone does to a face nobody re-confirms: one cell at
                   p = 0.99, 40 m ahead, predicted straight for 12 pings by the onboard
                   operator, against a Monte Carlo of points uniform in that cell moved by the
@@ -40,7 +44,11 @@ from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
 from fewbeam.mapping.coverage import body_extent_table, coverage
+from fewbeam.mapping.measurement import MeasurementModel
 from fewbeam.world import Obstacles, Pose
+
+FINE_BEARINGS = 16
+"""Bearing points of the finer quadratures `joint` and `localise` compare with the model's 4."""
 
 FACE_P = 0.9
 """A face: a cell at p ≥ this whose nearer neighbour in the sector is below it."""
@@ -269,8 +277,11 @@ def _point_taps(model, snr, sector, ring):
 def joint(maps: int, seed: int) -> None:
     """Two point hypotheses against one, for the cells that gain evidence (`three-fan`)."""
     rows, centre_rows = [], []
+    fine = None
     for sc, _, history, beliefs, _, _, gap in _episodes("three-fan", maps, seed):
         model, grid = sc.measurement, sc.grid
+        if fine is None:
+            fine = _fine_model(model)
         prior = predicted_beliefs(sc, sc.policy("auto"), history)
         n_sectors, n_p, n_u = model.quadrature_shape
         g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
@@ -306,12 +317,18 @@ def joint(maps: int, seed: int) -> None:
                     rows.append((s, occ[p, s, n], rival[0] == s,
                                  logsumexp(both) - np.log(len(both)) - own[rival]))
                     if s == 1:                  # the centre against the best side cell
-                        side = max(((k, m) for k in (0, 2) for m in (n - 1, n, n + 1)
-                                    if 0 <= m < grid.n_rings), key=lambda w: own[w])
+                        sides = [(k, m) for k in (0, 2) for m in (n - 1, n, n + 1)
+                                 if 0 <= m < grid.n_rings]
+                        side = max(sides, key=lambda w: own[w])
                         xs = x.reshape(intensity.shape)
+                        own_f = fine.own_evidence(intensity)
+                        disc_f = max(_disc_evidence(sc, xs, *w, FINE_BEARINGS, 1) for w in sides)
                         centre_rows.append((occ[p, s, n], own[s, n] - own[side],
                                             _disc_evidence(sc, xs, s, n)
-                                            - _disc_evidence(sc, xs, *side), prev[side]))
+                                            - _disc_evidence(sc, xs, *side), prev[side],
+                                            own_f[s, n] - max(own_f[w] for w in sides),
+                                            _disc_evidence(sc, xs, s, n, FINE_BEARINGS, 1)
+                                            - disc_f))
     a = np.array(rows, dtype=float)
     print(f"three-fan, {maps} maps, seed {seed}: {len(a)} cell-pings gaining ≥ 1 nat at 20–50 m; "
           "ln L(both) − ln L(rival alone), point model")
@@ -323,14 +340,61 @@ def joint(maps: int, seed: int) -> None:
                       f"nats (rival in the same sector {np.mean(a[m, 2]):.0%})")
     c = np.array(centre_rows, dtype=float)
     print("the centre cells among them: Λ of the centre cell less the best side cell's (±1 ring), "
-          "point model and the simulator's disc echo")
+          f"point model and the simulator's disc echo, 4 × 2 and {FINE_BEARINGS} bearings")
     for o, name in ((1, "occupied"), (0, "ghost")):
         m = c[:, 0] == o
         if m.any():
-            print(f"  {name:8s} {int(m.sum()):6d}: point median {np.median(c[m, 1]):6.1f} "
-                  f"(> 0 in {np.mean(c[m, 1] > 0):.0%}), disc median {np.median(c[m, 2]):6.1f} "
-                  f"(> 0 in {np.mean(c[m, 2] > 0):.0%}); that side cell's predicted p: median "
-                  f"{np.median(c[m, 3]):.2g}")
+            figures = ", ".join(f"{label} median {np.median(c[m, i]):6.1f} "
+                                f"(> 0 in {np.mean(c[m, i] > 0):.0%})"
+                                for label, i in (("point", 1), ("disc", 2),
+                                                 (f"point {FINE_BEARINGS}x2", 4),
+                                                 (f"disc {FINE_BEARINGS}x1", 5)))
+            print(f"  {name:8s} {int(m.sum()):6d}: {figures}; the side cell's predicted p: "
+                  f"median {np.median(c[m, 3]):.2g}")
+
+
+def _fine_model(model):
+    """``model`` with :data:`FINE_BEARINGS` bearing points per sector (2 range points)."""
+    return MeasurementModel(model.grid, model.estimate,
+                            target_strength_db=model.target_strength_db,
+                            obstacle_radius_m=model.obstacle_radius_m,
+                            bearing_points=FINE_BEARINGS, range_points=2)
+
+
+def localise(maps: int, seed: int, *, stride: int = 3) -> None:
+    """Per ping, is a side obstacle's own cell the best of the rings around its nearest point?"""
+    found: dict[tuple, list] = {}
+    fine = None
+    for sc, obstacles, history, beliefs, rho, phi, _ in _episodes("three-fan", maps, seed):
+        model, grid = sc.measurement, sc.grid
+        if fine is None:
+            fine = _fine_model(model)
+        nearest = rho - obstacles.radius_m[None]
+        where, ring = grid.locate(np.maximum(nearest, 0.0), phi)
+        for p in range(1, len(beliefs), stride):
+            intensity = history["ping"][p].intensity
+            xs = intensity * model.inv_background
+            own, own_f = model.own_evidence(intensity), fine.own_evidence(intensity)
+            for j in range(obstacles.count):
+                s0, r0 = where[p, j], ring[p, j]
+                if s0 < 0 or not 20.0 <= nearest[p, j] < 50.0:
+                    continue
+                cells = [(s, r) for s in range(grid.n_sectors) for r in (r0 - 1, r0, r0 + 1)
+                         if 0 <= r < grid.n_rings]
+                scores = {"point 4x2": [own[c] for c in cells],
+                          f"point {FINE_BEARINGS}x2": [own_f[c] for c in cells],
+                          "disc 4x2": [_disc_evidence(sc, xs, *c) for c in cells],
+                          f"disc {FINE_BEARINGS}x1": [_disc_evidence(sc, xs, *c, FINE_BEARINGS, 1)
+                                                      for c in cells]}
+                for name, score in scores.items():
+                    best = cells[int(np.argmax(score))]
+                    found.setdefault((int(s0), name), []).append(best[0] == s0)
+    print(f"three-fan, {maps} maps (every {stride}rd ping), seed {seed}: obstacles 20–50 m; "
+          "the cell with the largest Λ among every sector's rings around the obstacle's "
+          "nearest point")
+    for (sector, name), hits in sorted(found.items()):
+        print(f"  nearest point in sector {sector}, {name:10s}: in that sector "
+              f"{np.mean(hits):.0%} of {len(hits)} obstacle-pings")
 
 
 def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int = 200_000,
@@ -379,7 +443,7 @@ def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
-                                         "retention"))
+                                         "localise", "retention"))
     parser.add_argument("--sonar", default="three-fan",
                         help="behind-faces, sectors, retention: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
@@ -394,6 +458,8 @@ def main() -> int:
         sectors(args.sonar, args.maps, args.seed)
     elif args.what == "joint":
         joint(args.maps, args.seed)
+    elif args.what == "localise":
+        localise(args.maps, args.seed)
     else:
         vanishing(args.maps, args.seed)
     return 0
