@@ -146,31 +146,55 @@ def _disc_evidence(sc, x, sector, ring, bearing_points=4, range_points=2):
     return logsumexp(ells) - np.log(len(ells))
 
 
+def _snr(model) -> np.ndarray:
+    """The point hypothesis's SNR per (sector, bearing point, range point, tap, ring)."""
+    n_sectors, n_p, n_u = model.quadrature_shape
+    g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
+    return g / np.clip(1.0 - g, 1e-300, None)
+
+
+def _point_taps(model, snr, sector, ring):
+    """Per quadrature point of a cell (bearing-major), its echo's SNR per bin (a bin read
+    twice: its SNRs add)."""
+    _, n_p, n_u = model.quadrature_shape
+    points = []
+    for p in range(n_p):
+        for u in range(n_u):
+            tap: dict[int, float] = {}
+            for k, v in zip(model.gather[u, :, ring].tolist(),
+                            snr[sector, p, u, :, ring].tolist(), strict=True):
+                tap[k] = tap.get(k, 0.0) + v
+            points.append(tap)
+    return points
+
+
+def _summed(a: dict, b: dict) -> dict:
+    """Two hypotheses' echoes together: their SNRs add per bin."""
+    both = dict(a)
+    for k, v in b.items():
+        both[k] = both.get(k, 0.0) + v
+    return both
+
+
+def _ell(tap: dict, x: np.ndarray) -> float:
+    """ℓ of a hypothesis with SNR ``tap`` per bin, at the normalised intensities ``x``."""
+    s = np.array(list(tap.values()))
+    return float(np.sum(s / (1.0 + s) * x[list(tap.keys())] - np.log1p(s)))
+
+
 def _pairwise_interaction(model, x, first, second):
     """ℓ of both cells' echoes summed per tap, at their best quadrature points, less the two
     alone: 0 where their taps are apart, −min(ℓ) where one hides the other."""
     n_sectors, n_p, n_u = model.quadrature_shape
     g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
-    snr = g / np.clip(1.0 - g, 1e-300, None)
     const = model.const.reshape(n_sectors, n_p, n_u, -1)
-    taps = []
-    for s, n in (first, second):
+    snr = _snr(model)
+    best = []
+    for s, n in (first, second):            # the model's own ℓ picks the best point
         ell = (np.einsum("put,ut->pu", g[s, :, :, :, n], x[model.gather[:, :, n]])
                + const[s, :, :, n])
-        p, u = np.unravel_index(ell.argmax(), ell.shape)
-        tap: dict[int, float] = {}
-        for k, v in zip(model.gather[u, :, n].tolist(), snr[s, p, u, :, n].tolist(),
-                        strict=True):
-            tap[k] = tap.get(k, 0.0) + v            # (a bin read twice: its SNRs add)
-        taps.append(tap)
-    joint = dict(taps[0])
-    for k, v in taps[1].items():
-        joint[k] = joint.get(k, 0.0) + v
-
-    def ell_of(tap):
-        s = np.array(list(tap.values()))
-        return float(np.sum(s / (1.0 + s) * x[list(tap.keys())] - np.log1p(s)))
-    return ell_of(joint) - ell_of(taps[0]) - ell_of(taps[1])
+        best.append(_point_taps(model, snr, s, n)[int(ell.argmax())])
+    return _ell(_summed(*best), x) - _ell(best[0], x) - _ell(best[1], x)
 
 
 def vanishing(maps: int, seed: int, *, sector: int = 0, near_m: float = 3.0) -> None:
@@ -260,20 +284,6 @@ def sectors(sonar: str, maps: int, seed: int) -> None:
             print(f"  sector {s} {name:9s}  " + "   ".join(cells))
 
 
-def _point_taps(model, snr, sector, ring):
-    """Per quadrature point of a cell, its echo's SNR per bin (a bin read twice adds)."""
-    _, n_p, n_u = model.quadrature_shape
-    points = []
-    for p in range(n_p):
-        for u in range(n_u):
-            tap: dict[int, float] = {}
-            for k, v in zip(model.gather[u, :, ring].tolist(),
-                            snr[sector, p, u, :, ring].tolist(), strict=True):
-                tap[k] = tap.get(k, 0.0) + v
-            points.append(tap)
-    return points
-
-
 def joint(maps: int, seed: int) -> None:
     """Two point hypotheses against one, for the cells that gain evidence (`three-fan`)."""
     rows, centre_rows = [], []
@@ -283,9 +293,7 @@ def joint(maps: int, seed: int) -> None:
         if fine is None:
             fine = _fine_model(model)
         prior = predicted_beliefs(sc, sc.policy("auto"), history)
-        n_sectors, n_p, n_u = model.quadrature_shape
-        g = model.g.reshape(n_sectors, n_p, n_u, *model.g.shape[1:])
-        snr = g / np.clip(1.0 - g, 1e-300, None)
+        snr = _snr(model)
         occ = (gap <= grid.cell_length_m).any(axis=1)
         band = np.flatnonzero((grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0))
         for p in range(1, len(beliefs)):
@@ -296,6 +304,7 @@ def joint(maps: int, seed: int) -> None:
             llr = model.llr_reference(intensity, prior[p])
             omega = np.full(own.shape, model.log_prior_odds)
             omega[:grid.n_sectors] = np.log(prev) - np.log1p(-prev)
+            own_f = None                # the finer model's Λ, once per ping where needed
             for s in range(grid.n_sectors):
                 for n in band:
                     if llr[s, n] < 1.0:
@@ -305,15 +314,9 @@ def joint(maps: int, seed: int) -> None:
                     rival = max(window, key=lambda w: omega[w] + max(own[w], 0.0))
                     if own[rival] <= 0.0:
                         continue
-                    both = []
-                    for a in _point_taps(model, snr, s, n):
-                        for b in _point_taps(model, snr, *rival):
-                            t = dict(a)
-                            for key, v in b.items():
-                                t[key] = t.get(key, 0.0) + v
-                            v = np.array(list(t.values()))
-                            both.append(float(np.sum(v / (1.0 + v) * x[list(t.keys())]
-                                                     - np.log1p(v))))
+                    rival_points = _point_taps(model, snr, *rival)
+                    both = [_ell(_summed(a, b), x) for a in _point_taps(model, snr, s, n)
+                            for b in rival_points]
                     rows.append((s, occ[p, s, n], rival[0] == s,
                                  logsumexp(both) - np.log(len(both)) - own[rival]))
                     if s == 1:                  # the centre against the best side cell
@@ -321,7 +324,8 @@ def joint(maps: int, seed: int) -> None:
                                  if 0 <= m < grid.n_rings]
                         side = max(sides, key=lambda w: own[w])
                         xs = x.reshape(intensity.shape)
-                        own_f = fine.own_evidence(intensity)
+                        if own_f is None:
+                            own_f = fine.own_evidence(intensity)
                         disc_f = max(_disc_evidence(sc, xs, *w, FINE_BEARINGS, 1) for w in sides)
                         centre_rows.append((occ[p, s, n], own[s, n] - own[side],
                                             _disc_evidence(sc, xs, s, n)
