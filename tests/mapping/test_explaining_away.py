@@ -1,9 +1,11 @@
-"""The calibrated measurement model's properties (docs/model.md §4.2), not only its equations.
+"""The measurement model's properties (docs/model.md §4.2), not only its equations.
 
-* explained evidence is discounted towards zero, never below it;
-* a map driven to the floor recovers a new obstacle in one ping;
-* behind a face heard in a nearer ring, a quiet ping counts at most ln η;
+* pairwise explanation: explained evidence is discounted towards zero, never below it;
+* both explanations: a map driven to the floor recovers a new obstacle in one ping, and
+  behind a face heard in a nearer ring a quiet ping counts at most ln η;
 * η, the body probability, is what a Monte Carlo of discs and cells gives.
+
+The joint explanation's own properties are in ``test_joint_explanation.py``.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fewbeam.mapping.measurement import LLR_LIMIT, body_probability
+from fewbeam.mapping.measurement import EXPLANATIONS, LLR_LIMIT, MeasurementModel, body_probability
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Obstacles, Pose
@@ -20,6 +22,14 @@ from fewbeam.world import Obstacles, Pose
 @pytest.fixture(scope="module", params=["single", "three", "three-fan"])
 def scenario(request):
     return Scenario.build(preset(request.param))
+
+
+def explained(mm, explanation):
+    """``mm`` with the given explanation (the scenario's model is the default, joint)."""
+    if mm.explanation == explanation:
+        return mm
+    return MeasurementModel(mm.grid, mm.estimate, target_strength_db=mm.target_strength_db,
+                            obstacle_radius_m=mm.obstacle_radius_m, explanation=explanation)
 
 
 def _pings(scenario, n=12):
@@ -40,7 +50,7 @@ def _beliefs(scenario):
 
 
 def test_explained_evidence_lies_between_zero_and_the_cells_own(scenario):
-    mm = scenario.measurement
+    mm = explained(scenario.measurement, "pairwise")
     informative = mm.informative
     for intensity in _pings(scenario):
         own = mm.own_evidence(intensity)[:mm.n_mapped]
@@ -54,10 +64,12 @@ def test_explained_evidence_lies_between_zero_and_the_cells_own(scenario):
                                        atol=1e-4)
 
 
+@pytest.mark.parametrize("explanation", EXPLANATIONS)
 @pytest.mark.parametrize("name, half_width_deg", [
     ("single", 8.0), ("three", 8.0), ("three-fan", 25.0),
 ])
-def test_a_map_at_the_floor_recovers_a_new_obstacle_in_one_ping(name, half_width_deg):
+def test_a_map_at_the_floor_recovers_a_new_obstacle_in_one_ping(name, half_width_deg,
+                                                                 explanation):
     """Cells a lagging map drove to the floor (p = 1e-10) explain almost nothing, so the
     cell that best explains a new obstacle's echo gains ≥ 23 nats: above p = 0.5 at once.
 
@@ -65,7 +77,7 @@ def test_a_map_at_the_floor_recovers_a_new_obstacle_in_one_ping(name, half_width
     the guard, at the prior's odds, then takes the echo; docs/model.md §4.2.)
     """
     sc = Scenario.build(preset(name))
-    mm = sc.measurement
+    mm = explained(sc.measurement, explanation)
     floor = np.full(sc.grid.shape, 1e-10)
     rng = np.random.default_rng(1)
     for _ in range(20):
@@ -75,9 +87,10 @@ def test_a_map_at_the_floor_recovers_a_new_obstacle_in_one_ping(name, half_width
         assert mm.llr_from_intensity(intensity, floor).max() >= 23.0
 
 
-def test_a_quiet_ping_behind_a_heard_face_counts_at_most_ln_eta():
+@pytest.mark.parametrize("explanation", EXPLANATIONS)
+def test_a_quiet_ping_behind_a_heard_face_counts_at_most_ln_eta(explanation):
     sc = Scenario.build(preset("three"))
-    mm = sc.measurement
+    mm = explained(sc.measurement, explanation)
     intensity = np.full(sc.simulator.background.shape, 1e-20)    # silence: every cell quiet
     face_ring = 80
     bins = mm.first_bin[face_ring]

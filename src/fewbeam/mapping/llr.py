@@ -495,6 +495,145 @@ def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, 
             dst[n] = min(max(value, -limit), limit) * informative[n]
 
 
+MAX_PICKS = 64
+"""Most obstacles one ping is explained by (the greedy set's size)."""
+
+NEIGHBOUR_RINGS = 2
+"""Rings either side of a chosen cell whose taps may share its bins (recomputed after a pick):
+a pulse enters its first bin and the next (``samples_per_resolution`` = 1), and the range
+points of one ring may start one bin apart."""
+
+
+@jit(error_model="numpy")
+def _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q):
+    """Λ of cell (s, n) with the chosen obstacles' echoes ``extra`` as part of the background."""
+    n_q, n_taps = jsnr.shape[1], jsnr.shape[2]
+    top = -1e300
+    for q in range(n_q):
+        acc = 0.0
+        for t in range(n_taps):
+            b = jgath[q, t, n]
+            sv = jsnr[s, q, t, n]
+            e = extra[b]
+            if e == 0.0:
+                acc += sv / (1.0 + sv) * x[b] - jl1p[s, q, t, n]
+            else:
+                den = 1.0 + e
+                sp = sv / den
+                acc += sp / (1.0 + sp) * (x[b] / den) - math.log1p(sp)
+        vals[q] = acc
+        top = max(top, acc)
+    tot = 0.0
+    for q in range(n_q):
+        tot += math.exp(max(vals[q] - top, -80.0))
+    return top + math.log(tot) - log_q
+
+
+@jit(error_model="numpy")
+def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, chosen, pick, w,
+                     vals, log_face, log_body, ring_params, n_mapped, n_front, log_q,
+                     log_prior_odds, limit, out):
+    """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily.
+
+    The set S starts empty; the cell whose posterior log-odds ω + Λ̃ (Λ̃ given S) is largest
+    and positive joins it, its echo (the mean of its quadrature points weighted by their
+    likelihood) becomes part of the background, and the cells that share its bins are
+    evaluated again; until no cell is more likely present than absent.  Each cell's LLR is
+    then its Λ̃ given S (given S less itself for the cells of S).
+    """
+    n_sectors, n_pad = peak.shape
+    n_rings = out.shape[1]
+    n_q = jsnr.shape[1]
+    n_taps = jsnr.shape[2]
+    informative = ring_params[0]
+    face_heard = ring_params[2]
+    lam = cells[0]
+    body = cells[1]
+    own = cells[2]
+    for i in range(extra.size):
+        extra[i] = 0.0
+    for s in range(n_sectors):
+        for n in range(n_pad):
+            chosen[s, n] = 0
+            lam[s, n] = peak[s, n] + math.log(max(total[s, n], 1e-300)) - log_q
+    for s in range(n_sectors):
+        for n in range(n_rings):
+            near = -1e30
+            for j in range(1, n_front + 1):
+                if n - j >= 0 and face_heard[n - j] > 0.5:
+                    near = max(near, lam[s, n - j])
+            body[s, n] = log_body[s, n] + min(near, 0.0)
+            a = log_face[s, n] + lam[s, n]
+            b = body[s, n]
+            own[s, n] = max(a, b) + math.log1p(math.exp(-abs(a - b)))
+    gain = cells[3]                     # ω + Λ̃: the posterior log-odds of a cell alone
+    for s in range(n_sectors):
+        for n in range(n_rings):
+            if s < n_mapped:
+                p = min(max(belief[s, n], 1e-300), 1.0 - 1e-16)
+                omega = math.log(p) - math.log1p(-p)
+            else:
+                omega = log_prior_odds
+            gain[s, n] = omega + own[s, n] if informative[n] > 0.5 else -1e300
+    n_picks = 0
+    while n_picks < MAX_PICKS:
+        best = 0.0
+        bs = -1
+        bn = -1
+        for s in range(n_sectors):
+            for n in range(n_rings):
+                if gain[s, n] > best:
+                    best = gain[s, n]
+                    bs = s
+                    bn = n
+        if bs < 0:
+            break
+        # the chosen cell's echo: its points weighted by their likelihood (given S)
+        _cell_lambda(bs, bn, x, jsnr, jl1p, jgath, extra, vals, log_q)
+        top = -1e300
+        for q in range(n_q):
+            top = max(top, vals[q])
+        tot = 0.0
+        for q in range(n_q):
+            w[n_picks, q] = math.exp(max(vals[q] - top, -80.0))
+            tot += w[n_picks, q]
+        for q in range(n_q):
+            w[n_picks, q] /= tot
+            for t in range(n_taps):
+                extra[jgath[q, t, bn]] += w[n_picks, q] * jsnr[bs, q, t, bn]
+        chosen[bs, bn] = 1
+        gain[bs, bn] = -1e300
+        pick[0, n_picks] = bs
+        pick[1, n_picks] = bn
+        n_picks += 1
+        for s in range(n_sectors):
+            for n in range(max(bn - NEIGHBOUR_RINGS, 0), min(bn + NEIGHBOUR_RINGS + 1, n_rings)):
+                lam[s, n] = _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q)
+                a = log_face[s, n] + lam[s, n]
+                b = body[s, n]
+                value = max(a, b) + math.log1p(math.exp(-abs(a - b)))
+                if gain[s, n] > -1e299:         # (not chosen, informative)
+                    gain[s, n] += value - own[s, n]
+                own[s, n] = value
+    # the cells of S: given S less themselves
+    for k in range(n_picks):
+        s = pick[0, k]
+        n = pick[1, k]
+        for q in range(n_q):
+            for t in range(n_taps):
+                extra[jgath[q, t, n]] -= w[k, q] * jsnr[s, q, t, n]
+        value = _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q)
+        for q in range(n_q):
+            for t in range(n_taps):
+                extra[jgath[q, t, n]] += w[k, q] * jsnr[s, q, t, n]
+        a = log_face[s, n] + value
+        b = body[s, n]
+        own[s, n] = max(a, b) + math.log1p(math.exp(-abs(a - b)))
+    for s in range(n_mapped):
+        for n in range(n_rings):
+            out[s, n] = min(max(own[s, n], -limit), limit) * informative[n]
+
+
 class LLRLayout(NamedTuple):
     """The constant layouts of the compiled LLR of one measurement model (:func:`prepare_llr`)."""
 
@@ -517,6 +656,10 @@ class LLRLayout(NamedTuple):
     row_width: int              # length of a beam's padded intensity row
     margin: int                 # leading zeros of a row (taps before bin 0)
     fused: bool                 # which layout
+    joint: bool                 # explain each ping jointly (a greedy set of obstacles)
+    jsnr: np.ndarray            # (S, Q, BT, N) SNR of every point and tap
+    jl1p: np.ndarray            # (S, Q, BT, N) ln(1 + SNR)
+    jgath: np.ndarray           # (Q, BT, N) index of each tap in the padded intensity
 
 
 class LLRScratch(NamedTuple):
@@ -533,6 +676,12 @@ class LLRScratch(NamedTuple):
     cells: np.ndarray
     rings: np.ndarray
     work32: np.ndarray
+    jextra: np.ndarray          # echoes of the chosen obstacles, per padded intensity index
+    jcells: np.ndarray          # (4, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃
+    jchosen: np.ndarray         # (S, n_pad) int64
+    jpick: np.ndarray           # (2, MAX_PICKS) int64
+    jw: np.ndarray              # (MAX_PICKS, Q) echo weights of each pick
+    jvals: np.ndarray           # (Q,)
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
@@ -546,8 +695,10 @@ def llr_into(out, intensity, belief, layout, scratch):
     call allocates nothing.
     """
     (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
-     n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused) = layout
-    x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32 = scratch
+     n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
+     joint, jsnr, jl1p, jgath) = layout
+    (x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32,
+     jextra, jcells, jchosen, jpick, jw, jvals) = scratch
     n_beams, n_bins = intensity.shape
     for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
         dst = x[b * row_width + margin:b * row_width + margin + n_bins]
@@ -602,8 +753,13 @@ def llr_into(out, intensity, belief, layout, scratch):
                 for n in range(n_pad):
                     taps[u, t, n] = x[gather[u, t, n]]
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
-    _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
-                  ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out)
+    if joint:
+        _explain_jointly(cells[0], cells[1], belief, x, jsnr, jl1p, jgath, jextra, jcells,
+                         jchosen, jpick, jw, jvals, log_face, log_body, ring_params, n_mapped,
+                         n_front, log_q, log_prior_odds, limit, out)
+    else:
+        _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
+                      ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out)
 
 
 def prepare_llr(model, limit: float, *, fused: bool | None = None
@@ -716,14 +872,28 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         cells32 = np.zeros((1, 1, 1), dtype=np.float32)
         loudest = np.zeros(1, dtype=np.float32)
         loud = np.zeros(1, dtype=np.intp)
+    joint = getattr(model, "explanation", "pairwise") == "joint"
+    n_q = n_p * n_u
+    snr_all = g / np.clip(1.0 - g, 1e-300, None)                   # (S·P·U, BT, N)
+    jsnr = np.ascontiguousarray(snr_all.reshape(n_sectors, n_q, n_taps, n_rings))
+    jl1p = np.log1p(jsnr)
+    jg = np.empty((n_q, n_taps, n_rings), dtype=np.intp)
+    for q in range(n_q):
+        flat = model.gather[q % n_u]                                 # (BT, N) b·K + k
+        jg[q] = (flat // n_bins) * row_width + margin + flat % n_bins
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
                          np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)),
-                         np.zeros((6, n_pad), dtype=np.float32))
+                         np.zeros((6, n_pad), dtype=np.float32),
+                         np.zeros(x.size), np.zeros((4, n_sectors, n_pad)),
+                         np.zeros((n_sectors, n_pad), dtype=np.int64),
+                         np.zeros((2, MAX_PICKS), dtype=np.int64), np.zeros((MAX_PICKS, n_q)),
+                         np.zeros(n_q))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,
                        np.ascontiguousarray(model.inv_background, dtype=float).ravel(),
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
                        int(model.n_front), float(model.log_q), float(model.log_prior_odds),
-                       float(limit), int(row_width), int(margin), bool(fused))
+                       float(limit), int(row_width), int(margin), bool(fused), bool(joint),
+                       jsnr, jl1p, jg)
     return layout, scratch
 
 

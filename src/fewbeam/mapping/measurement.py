@@ -26,7 +26,15 @@ the unknown position is integrated out over a quadrature of the cell,
 
 no ping, however faded, is stronger evidence against an obstacle than ln η.
 
-**Explaining away by the current belief.**  Under H0 the ping may still hold
+**Explaining a ping jointly** (``explanation="joint"``, the default).  The ping is
+explained by a set S of obstacles chosen greedily: while some cell's posterior log-odds
+ω_c + Λ̃_c (ω from the vehicle's *predicted* belief) is positive, the largest joins S and
+its echo — its quadrature points' SNRs weighted by their likelihood — becomes part of
+the background of the bins it enters, where the cells that share them are evaluated
+again.  Each cell's LLR is its Λ̃ given S (given S less itself for the cells of S), so
+a cell whose echo a chosen obstacle already explains pays for the energy it would add.
+
+**The pairwise approximation** (``explanation="pairwise"``).  Under H0 the ping may still hold
 the echo of one obstacle in a neighbouring cell k whose echo shares bins with
 c's (all sectors of rings i−1, i, i+1, and the guard sectors outside the fan),
 each with the odds o_k = p_k/(1 − p_k) of the vehicle's *predicted* belief
@@ -57,7 +65,15 @@ from .._validate import check_range
 from ..sonar import PingSimulator
 from .coverage import body_rings
 from .grid import PolarGrid
-from .llr import LLRLayout, LLRScratch, llr_into, new_llr_scratch, prepare_llr
+from .llr import (
+    MAX_PICKS,
+    NEIGHBOUR_RINGS,
+    LLRLayout,
+    LLRScratch,
+    llr_into,
+    new_llr_scratch,
+    prepare_llr,
+)
 
 BEARING_POINTS = 4
 """Quadrature points across a sector's width for the unknown bearing."""
@@ -84,6 +100,14 @@ is not heard above the background at the ranges that matter."""
 
 DEFAULT_OBSTACLE_RADIUS_M = 2.0
 """Obstacle radius the measurement model assumes (the body probability η)."""
+
+EXPLANATIONS = ("joint", "pairwise")
+"""How a ping's evidence is shared between the cells that could have made it.
+
+``joint`` (the default): the ping is explained by a set of obstacles chosen greedily by
+posterior odds, and each cell's LLR is conditional on the others (docs/model.md §4.2);
+``pairwise``: the former approximation, at most one other obstacle in a cell's window of
+three rings, with two echoes taken as at least as likely as the louder alone."""
 
 
 def body_probability(ranges_m, sector_width_rad, cell_length_m, obstacle_radius_m):
@@ -117,6 +141,7 @@ class MeasurementModel:
     guard_span_deg : azimuth span of the guard sector beyond each edge of the fan
         (:data:`GUARD_SPAN_DEG`; 0: no guards).
     bearing_points, range_points : quadrature sizes (see module constants).
+    explanation : how a ping's evidence is shared between cells (:data:`EXPLANATIONS`).
 
     The model's sectors are the grid's, then the starboard and the port guard.
     All the geometry — which bins each hypothetical echo enters, with which
@@ -147,12 +172,17 @@ class MeasurementModel:
     def __init__(self, grid: PolarGrid, estimate: PingSimulator, *, target_strength_db: float,
                  obstacle_radius_m: float = DEFAULT_OBSTACLE_RADIUS_M,
                  guard_span_deg: float = GUARD_SPAN_DEG,
-                 bearing_points: int = BEARING_POINTS, range_points: int = RANGE_POINTS):
+                 bearing_points: int = BEARING_POINTS, range_points: int = RANGE_POINTS,
+                 explanation: str = "joint"):
         check_range("target_strength_db", target_strength_db, -80.0, 40.0, unit=" dB")
         check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
         check_range("guard_span_deg", guard_span_deg, 0.0, 90.0, unit="°")
         check_range("bearing_points", bearing_points, 1, 64)
         check_range("range_points", range_points, 1, 64)
+        if explanation not in EXPLANATIONS:
+            raise ValueError(f"explanation must be one of {', '.join(EXPLANATIONS)}; "
+                             f"got {explanation!r}")
+        self.explanation = explanation
         self.grid = grid
         self.estimate = estimate
         self.target_strength_db = float(target_strength_db)
@@ -299,12 +329,79 @@ class MeasurementModel:
 
     def llr_reference(self, intensity: np.ndarray, belief=None) -> np.ndarray:
         """Test oracle: :meth:`llr_from_intensity` in NumPy and float64."""
-        own = self.own_evidence(intensity)
-        llr = self._explain_away(own, self._belief(belief))
+        if self.explanation == "joint":
+            llr = self._explain_jointly(intensity, self._belief(belief))
+        else:
+            llr = self._explain_away(self.own_evidence(intensity), self._belief(belief))
         np.minimum(llr, LLR_LIMIT, out=llr)
         np.maximum(llr, -LLR_LIMIT, out=llr)
         llr *= self.informative                 # no data, no evidence
         return llr
+
+    def _explain_jointly(self, intensity: np.ndarray, belief: np.ndarray) -> np.ndarray:
+        """LLR of the grid's cells, the ping explained by a greedy set of obstacles (NumPy).
+
+        The set S starts empty.  While some cell's posterior log-odds ω + Λ̃ is positive
+        (Λ̃ given S: the echoes of S, each the mean of its quadrature points weighted by
+        their likelihood, are part of the background), the largest joins S.  A cell's LLR
+        is its Λ̃ given S, or given S less itself for the cells of S; the body term keeps
+        the unconditional Λ of the nearer rings.
+        """
+        n_sectors, n_p, n_u = self.quadrature_shape
+        n_q = n_p * n_u
+        n_rings = self.grid.n_rings
+        x = (intensity * self.inv_background).ravel()
+        g = self.g.reshape(n_sectors, n_q, *self.g.shape[1:])        # (S, Q, BT, N)
+        snr = g / np.clip(1.0 - g, 1e-300, None)
+        l1p = np.log1p(snr)
+        gather = np.stack([self.gather[q % n_u] for q in range(n_q)])  # (Q, BT, N)
+        log_q = math.log(n_q)
+
+        def cell_ell(s, n, extra):
+            idx = gather[:, :, n]
+            e = extra[idx]
+            sp = snr[s, :, :, n] / (1.0 + e)
+            return (sp / (1.0 + sp) * (x[idx] / (1.0 + e)) - np.log1p(sp)).sum(axis=1)
+
+        extra = np.zeros(x.size)
+        ell = (snr / (1.0 + snr) * x[gather][None] - l1p).sum(axis=2)   # (S, Q, N)
+        lam = logsumexp(ell, axis=1) - log_q
+        near = np.full(lam.shape, -np.inf)
+        face = np.where(self.face_heard, lam, -np.inf)
+        for j in range(1, min(self.n_front, n_rings - 1) + 1):
+            near[:, j:] = np.maximum(near[:, j:], face[:, :-j])
+        body = self.log_body + np.minimum(near, 0.0)
+        own = np.logaddexp(self.log_face + lam, body)
+        p = np.clip(belief, 1e-300, 1.0 - 1e-16)
+        omega = np.full(own.shape, self.log_prior_odds)
+        omega[:self.n_mapped] = np.log(p) - np.log1p(-p)
+        chosen = np.zeros(own.shape, dtype=bool)
+        picks = []
+        while len(picks) < MAX_PICKS:
+            gain = np.where(chosen | ~self.informative[None, :], -np.inf, omega + own)
+            c = np.unravel_index(int(np.argmax(gain)), gain.shape)
+            if not gain[c] > 0.0:
+                break
+            q_ell = cell_ell(*c, extra)
+            w = np.exp(np.maximum(q_ell - q_ell.max(), -80.0))
+            w /= w.sum()
+            echo = w[:, None] * snr[c[0], :, :, c[1]]                    # (Q, BT)
+            np.add.at(extra, gather[:, :, c[1]], echo)
+            chosen[c] = True
+            picks.append((c, echo))
+            lo, hi = max(c[1] - NEIGHBOUR_RINGS, 0), min(c[1] + NEIGHBOUR_RINGS + 1, n_rings)
+            for s in range(n_sectors):
+                for n in range(lo, hi):
+                    lam[s, n] = logsumexp(cell_ell(s, n, extra)) - log_q
+            own[:, lo:hi] = np.logaddexp(self.log_face[:, lo:hi] + lam[:, lo:hi],
+                                         body[:, lo:hi])
+        llr = own.copy()
+        for c, echo in picks:
+            np.add.at(extra, gather[:, :, c[1]], -echo)
+            value = logsumexp(cell_ell(*c, extra)) - log_q
+            np.add.at(extra, gather[:, :, c[1]], echo)
+            llr[c] = np.logaddexp(self.log_face[c] + value, body[c])
+        return llr[:self.n_mapped]
 
     def _explain_away(self, own: np.ndarray, belief: np.ndarray) -> np.ndarray:
         """LLR of the grid's cells from Λ̃ of all sectors and the predicted belief (NumPy).

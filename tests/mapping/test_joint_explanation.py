@@ -1,0 +1,115 @@
+"""The joint explanation of a ping (docs/model.md §4.2): properties, and the compiled kernel
+against its NumPy oracle.
+
+* the compiled LLR equals ``llr_reference`` on real pings and beliefs;
+* a ping of one point echo: the cell that made it keeps its whole evidence, as if alone;
+* one point echo in a side sector of ``three-fan``: the centre cells of its range get no
+  positive evidence (the pairwise approximation floors their evidence at zero: it cannot
+  refute them);
+* where no echo is heard, both explanations agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fewbeam.mapping.llr import NEIGHBOUR_RINGS
+from fewbeam.mapping.measurement import MeasurementModel
+from fewbeam.scenario import Scenario
+from fewbeam.sonar import preset
+from fewbeam.world import Pose
+
+
+@pytest.fixture(scope="module", params=["single", "three", "three-fan"])
+def scenario(request):
+    return Scenario.build(preset(request.param))
+
+
+def pairwise(mm):
+    return MeasurementModel(mm.grid, mm.estimate, target_strength_db=mm.target_strength_db,
+                            obstacle_radius_m=mm.obstacle_radius_m, explanation="pairwise")
+
+
+def point_echo(mm, sector, ring, point=0):
+    """Mean intensity of background plus the model's own hypothesis: one point of cell
+    (sector, ring), quadrature point ``point`` (bearing-major), through every beam."""
+    n_sectors, n_p, n_u = mm.quadrature_shape
+    g = mm.g.reshape(n_sectors, n_p * n_u, *mm.g.shape[1:])
+    snr = g[sector, point, :, ring] / (1.0 - g[sector, point, :, ring])
+    extra = np.zeros(mm.inv_background.size)
+    np.add.at(extra, mm.gather[point % n_u, :, ring], snr)
+    return extra.reshape(mm.inv_background.shape)
+
+
+def test_the_kernel_matches_its_oracle(scenario):
+    mm = scenario.measurement
+    assert mm.explanation == "joint"
+    rng = np.random.default_rng(3)
+    beliefs = [scenario.grid.initial_belief(), np.full(scenario.grid.shape, 1e-10),
+               1.0 / (1.0 + np.exp(-rng.uniform(-23.0, 23.0, scenario.grid.shape)))]
+    for k in range(6):
+        pose = Pose(float(rng.uniform(0, 60)), float(rng.uniform(20, 80)),
+                    float(rng.uniform(-0.5, 0.5)))
+        intensity = scenario.simulator.ping(pose, scenario.obstacles(k), rng).intensity
+        for belief in beliefs:
+            np.testing.assert_allclose(mm.llr_from_intensity(intensity, belief),
+                                       mm.llr_reference(intensity, belief),
+                                       rtol=1e-4, atol=1e-3)
+
+
+def test_one_echo_keeps_its_whole_evidence(scenario):
+    mm = scenario.measurement
+    background = 1.0 / mm.inv_background
+    for ring in (60, 120):
+        intensity = background * (1.0 + 1e4 * point_echo(mm, 0, ring))
+        llr = mm.llr_from_intensity(intensity)
+        own = mm.own_evidence(intensity)[:mm.n_mapped]
+        best = np.unravel_index(int(np.argmax(llr)), llr.shape)
+        assert llr[best] == pytest.approx(min(own[best], 50.0), abs=1e-3)
+        assert llr[best] > 23.0
+
+
+def test_a_side_echo_gives_the_centre_no_positive_evidence():
+    """One point echo in a side sector of ``three-fan``: the centre sector's cells of that
+    range, which hear it through the centre beam's skirt and the side beam's overlap, are
+    explained by it and gain nothing; the side cell gains.  (The pairwise approximation
+    can only floor the centre's evidence at zero.)"""
+    sc = Scenario.build(preset("three-fan"))
+    mm = sc.measurement
+    background = 1.0 / mm.inv_background
+    centre = 1
+    n_p = mm.quadrature_shape[1]
+    for sector, point in ((0, (n_p - 1) * 2), (2, 0)):       # the bearing nearest the centre
+        for ring in (60, 90, 120):
+            echo = point_echo(mm, sector, ring, point=point)
+            intensity = background * (1.0 + 1e3 * echo / echo.max())
+            for p in (0.01, 0.5):
+                belief = sc.grid.initial_belief().copy()
+                belief[sector, ring] = p
+                joint = mm.llr_from_intensity(intensity, belief)
+                assert joint[sector, ring] > 5.0
+                assert np.all(joint[centre, ring - 1:ring + 2] <= 1e-3)
+            floored = pairwise(mm).llr_from_intensity(intensity, belief)
+            assert np.all(floored[centre, ring - 1:ring + 2] >= -1e-4)
+
+
+def test_where_nothing_is_heard_both_explanations_agree(scenario):
+    """Away from every cell more likely present than absent (none joins the explanation),
+    the joint explanation changes nothing."""
+    mm = scenario.measurement
+    rng = np.random.default_rng(11)
+    background = 1.0 / mm.inv_background
+    intensity = background * rng.exponential(size=background.shape)   # background only
+    belief = scenario.grid.initial_belief()
+    own = mm.own_evidence(intensity)
+    odds = np.log(belief[0, 0] / (1.0 - belief[0, 0]))
+    candidate = np.flatnonzero(((own + odds) > 0.0).any(axis=0))
+    far = np.ones(scenario.grid.n_rings, dtype=bool)
+    for ring in candidate:
+        far[max(ring - NEIGHBOUR_RINGS - 1, 0):ring + NEIGHBOUR_RINGS + 2] = False
+    assert far.sum() > scenario.grid.n_rings // 2
+    joint = mm.llr_from_intensity(intensity, belief)
+    other = pairwise(mm).llr_from_intensity(intensity, belief)
+    quiet = (own[:mm.n_mapped] < 0.0) & far[None, :]
+    np.testing.assert_allclose(joint[quiet], other[quiet], atol=1e-3)
