@@ -43,7 +43,7 @@ from scipy.special import logsumexp
 from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
-from fewbeam.mapping.coverage import body_extent_table, coverage
+from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_table
 from fewbeam.mapping.measurement import MeasurementModel
 from fewbeam.world import Obstacles, Pose
 
@@ -257,7 +257,7 @@ def sectors(sonar: str, maps: int, seed: int) -> None:
     """Reliability of the filtered belief and of the coverage per sector, 20–50 m."""
     sc = cal.scenario_of(sonar)
     grid = sc.grid
-    table = body_extent_table(grid, sc.measurement.obstacle_radius_m)
+    table = coverage_table(grid, sc.measurement.obstacle_radius_m)
     band = (grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0)
     bins = ((0.01, 0.1), (0.1, 0.5), (0.5, 0.9), (0.99, 1.0 + 1e-12))
     tally = np.zeros((grid.n_sectors, 3, len(bins), 3))      # (count, occupied, Σp)

@@ -44,7 +44,7 @@ from .avoidance import (
     policy_rule,
 )
 from .jit import copy_into, helper, inline, jit
-from .mapping.coverage import body_extent_table, coverage
+from .mapping.coverage import coverage, coverage_table
 from .mapping.llr import LLRLayout, LLRScratch, llr_into
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
@@ -243,7 +243,7 @@ class OnboardSystem:
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
-        self._bodies = body_extent_table(scenario.grid, scenario.measurement.obstacle_radius_m)
+        self._bodies = coverage_table(scenario.grid, scenario.measurement.obstacle_radius_m)
 
     def reset(self) -> None:
         """Back to the initial belief, with no command executed yet."""

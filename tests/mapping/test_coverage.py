@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fewbeam.campaign.calibration import cell_distance_m
-from fewbeam.mapping.coverage import body_extent_table, coverage
+from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_table
 from fewbeam.mapping.grid import PolarGrid
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
@@ -78,9 +78,10 @@ def test_coverage_is_a_probability_never_below_the_belief(fan_grid, seed):
     cov = coverage(belief, table)
     assert cov.shape == belief.shape
     assert np.all(cov >= belief) and np.all(cov <= 1.0)
-    # monotone in the belief
-    assert np.all(coverage(np.minimum(belief * 1.5, 1.0), table) >= cov)
-    np.testing.assert_array_equal(coverage(belief, body_extent_table(fan_grid, 0.0)), belief)
+    # no body: the belief and the ring in front of each face (the grown disc reaches it)
+    front = belief.copy()
+    front[..., :-1] = np.maximum(belief[..., :-1], belief[..., 1:])
+    np.testing.assert_array_equal(coverage(belief, body_extent_table(fan_grid, 0.0)), front)
 
 
 def test_one_face_extends_over_its_body_only():
@@ -89,9 +90,26 @@ def test_one_face_extends_over_its_body_only():
     belief[0, 10] = 0.98
     table = body_extent_table(grid, 1.0)                        # a body of 4 rings
     cov = coverage(belief, table)
-    np.testing.assert_allclose(cov[0, 11:15], 0.98 * table[1:5, 0, 11:15].diagonal(), rtol=1e-12)
-    np.testing.assert_array_equal(cov[0, :11], belief[0, :11])
+    np.testing.assert_allclose(cov[0, 11:15],
+                               0.98 * (1 - 1e-6) * table[1:5, 0, 11:15].diagonal(), rtol=1e-12)
+    assert cov[0, 9] == 0.98                                    # the ring in front
+    np.testing.assert_array_equal(cov[0, :9], belief[0, :9])
     np.testing.assert_array_equal(cov[0, 15:], belief[0, 15:])  # a body never extends a body
+
+
+def test_a_run_of_believed_rings_is_one_face_measured_from_its_first_ring():
+    grid = PolarGrid(np.array([[-0.3, 0.3]]), 0.5, 40)
+    belief = np.full(grid.shape, 1e-6)
+    belief[0, 10:13] = 0.999                                    # one face, three rings deep
+    table = body_extent_table(grid, 1.0)
+    cov = coverage(belief, table)
+    assert np.all(cov[0, 13:15] > 0.5)                          # the body, from ring 10
+    assert np.all(cov[0, 15:] < 2e-3)                           # not from ring 12 (w = p·0.001)
+
+
+def test_the_coverage_table_is_the_grown_disc(fan_grid):
+    np.testing.assert_array_equal(coverage_table(fan_grid, RADIUS_M),
+                                  body_extent_table(fan_grid, RADIUS_M + fan_grid.cell_length_m))
 
 
 def test_wrong_grid_is_refused(fan_grid):

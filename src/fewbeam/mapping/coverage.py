@@ -7,15 +7,22 @@ the filter, which treats cells as independent, lets them fall with every
 quiet ping by as much as ln η (:mod:`fewbeam.mapping.measurement`).  Yet a
 disc whose nearest ring in a sector is j covers, with a probability fixed by
 its geometry, the rings j + 1 … j + ⌈2a/l⌉ behind it too.  The probability
-that cell c (ring i of sector s) is covered is therefore at least
+that cell c (ring i of sector s) meets an obstacle's disc grown by one ring
+length l (the event ``fewbeam calibrate`` counts as occupied) is therefore
+at least
 
-.. math:: \mathrm{cov}_c = \max\Big(p_c,\; \max_{1 \le d \le D} p_{s,\,i-d}\; h_s(d, r_i)\Big),
+.. math:: \mathrm{cov}_c = \max\Big(p_c,\; p_{s,\,i+1},\;
+          \max_{1 \le d \le D} w_{s,\,i-d}\; h_s(d, r_i)\Big),
+          \qquad w_{s,j} = p_{s,j}\,(1 - p_{s,j-1}),
 
-where h_s(d, r) is the probability that a disc of the assumed radius a whose
-nearest ring in the sector is i − d also covers ring i.  The maximum, not a
-noisy-or, since the candidate faces of one obstacle are one event, and the
-filtered p of the nearer rings, not their coverage, so that a body never
-extends a body.
+where h_s(d, r) is the probability that a disc of radius a + l whose nearest
+ring in the sector is i − d also covers ring i (:func:`coverage_table`), the
+second term is the ring in front of a face (a grown disc always reaches it),
+and w is the belief that ring j is the *nearest* ring of a face: one
+obstacle's face, 1–2 m deep, takes several adjacent rings, and its body is
+measured from the first.  The maximum, not a noisy-or, since the candidate
+faces of one obstacle are one event, and the filtered p of the nearer rings,
+not their coverage, so that a body never extends a body.
 
 h is derived from the disc, not fitted.  Across a sector of arc width
 w = r·Δθ, a disc that meets the sector has its centre's lateral offset
@@ -79,16 +86,31 @@ def body_extent_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
     return table
 
 
+def coverage_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
+    """The body table of the event the coverage predicts: a cell meets an obstacle's disc
+    grown by one ring length (what ``fewbeam calibrate`` counts as occupied), i.e.
+    :func:`body_extent_table` for a disc of radius a + l."""
+    check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
+    return body_extent_table(grid, float(obstacle_radius_m) + float(grid.cell_length_m))
+
+
 def coverage(belief: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with
-    :func:`body_extent_table` ``table``: max(p_c, max_d p_{i−d}·h[d, ·, i]), per cell.
+    """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with the body table
+    ``table`` (:func:`coverage_table`, or :func:`body_extent_table` for another disc).
+
+    Per cell i of a sector: the largest of its own belief p_i; the belief of the ring just
+    behind it, p_{i+1} (a disc whose nearest point lies in ring i + 1, grown by one ring
+    length, reaches ring i); and, for every d ≤ D, w_{i−d}·h[d, ·, i] with
+    w_j = p_j·(1 − p_{j−1}) the belief that ring j is the *nearest* ring of a face: the
+    joint explanation of a ping puts one obstacle's face, 1–2 m deep in range, in several
+    adjacent rings, and its body is measured from the first of them.
 
     >>> from fewbeam.mapping.grid import PolarGrid
     >>> grid = PolarGrid(np.array([[-0.1, 0.1]]), 1.0, 10)
     >>> p = np.full(grid.shape, 0.01); p[0, 3] = 0.98
     >>> c = coverage(p, body_extent_table(grid, 1.0))
-    >>> c[0, :3].tolist() == [0.01] * 3, bool(c[0, 4] > 0.9), float(c[0, 6])
-    (True, True, 0.01)
+    >>> c[0, :2].tolist() == [0.01] * 2, float(c[0, 2]), bool(c[0, 4] > 0.9), float(c[0, 6])
+    (True, 0.98, True, 0.01)
     """
     belief = np.asarray(belief, dtype=float)
     if belief.shape[-2:] != table.shape[1:]:
@@ -96,6 +118,9 @@ def coverage(belief: np.ndarray, table: np.ndarray) -> np.ndarray:
                          f"{table.shape[1:]}: not the same grid")
     out = belief.copy()
     n = belief.shape[-1]
+    nearest = belief.copy()                       # w_j = p_j (1 − p_{j−1})
+    nearest[..., 1:] *= 1.0 - belief[..., :-1]
     for d in range(1, min(table.shape[0], n)):
-        np.maximum(out[..., d:], belief[..., :n - d] * table[d, :, d:], out=out[..., d:])
+        np.maximum(out[..., d:], nearest[..., :n - d] * table[d, :, d:], out=out[..., d:])
+    np.maximum(out[..., :-1], belief[..., 1:], out=out[..., :-1])
     return out
