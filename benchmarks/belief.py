@@ -24,7 +24,17 @@
                   p = 0.99, 40 m ahead, predicted straight for 12 pings by the onboard
                   operator, against a Monte Carlo of points uniform in that cell moved by the
                   same motion distribution without re-spreading them over their cell at
-                  every ping (the largest belief of one cell, per sector and ping).
+                  every ping (the largest belief of one cell, per sector and ping);
+``oneping``       per sector at 20–50 m, the reliability of the posterior after one ping
+                  from the prior and of the filtered belief, with either explanation
+                  (``--explanation joint|pairwise``), any quadrature (``--bearings``,
+                  ``--ranges``) and optionally the model's own point obstacles in the
+                  simulator (``--point-obstacles``): where the likelihood is exact, is the
+                  one-ping posterior calibrated, and the filtered belief?
+
+Since the joint explanation became the default (docs/model.md §4.2), ``vanishing``, ``joint``
+and ``localise`` explain pings with it too; the figures of §4.5 that they printed were the
+pairwise approximation's.
 
 Each runs each sonar's own policy on the maps of ``fewbeam calibrate --seed S`` and reads only
 public faces of the model (the recorded history, the measurement model's NumPy oracle); a ping
@@ -35,11 +45,13 @@ Figures only; nothing is asserted.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numba
 import numpy as np
 from scipy.special import logsumexp
 
+import fewbeam.sonar
 from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
@@ -444,17 +456,74 @@ def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int
         print(f"  sector {sector} exact    " + " ".join(f"{p:.2f}" for p in exact))
 
 
+def _variant(sc, explanation: str, bearings: int, ranges: int):
+    """``sc`` with another measurement model (explanation and quadrature)."""
+    mm = sc.measurement
+    return dataclasses.replace(sc, measurement=MeasurementModel(
+        mm.grid, mm.estimate, target_strength_db=mm.target_strength_db,
+        obstacle_radius_m=mm.obstacle_radius_m, bearing_points=bearings, range_points=ranges,
+        explanation=explanation))
+
+
+def oneping(sonar: str, maps: int, seed: int, *, explanation: str, bearings: int, ranges: int,
+            point_obstacles: bool) -> None:
+    """Calibration at 20–50 m of the posterior after one ping from the prior, and of the
+    filtered belief, along the policy's own paths; optionally with the model's own point
+    obstacles (one scatterer at each disc's nearest point) in the simulator."""
+    if point_obstacles:
+        fewbeam.sonar.ARC_POINTS = 1
+    sc = _variant(cal.scenario_of(sonar), explanation, bearings, ranges)
+    policy, grid, model = sc.policy("auto"), sc.grid, sc.measurement
+    prior = np.log(grid.prior / (1.0 - grid.prior))
+    one, filtered = cal.Tally.empty(grid), cal.Tally.empty(grid)
+    for map_id in range(maps):
+        map_rng, sensor, motion = cal.streams(seed, cal.STREAMS_EXPERIMENT, map_id)
+        obstacles = sc.obstacles(map_rng)
+        history = run_episode(sc, policy, obstacles, sensor, motion, record=True).history
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        first = [1.0 / (1.0 + np.exp(-np.clip(prior + model.llr_from_intensity(ping.intensity),
+                                                -23.0, 23.0))) for ping in history["ping"]]
+        cal.score_pings(one, grid, obstacles, poses, np.stack(first))
+        cal.score_pings(filtered, grid, obstacles, poses, np.stack(history["belief"]))
+    print(f"{sonar}, {maps} maps, seed {seed}, explanation {explanation}, {bearings} x {ranges} "
+          f"points, {'point' if point_obstacles else 'disc'} obstacles; 20–50 m, cell-pings: "
+          "mean p → occupied frequency (bins of ≥ 200 from 0.01 up)")
+    bands = [b for b in range(cal.n_bands(grid))
+             if 20.0 <= cal.band_edges_m(grid, b)[0] < 50.0]
+    for name, tally in (("one ping from the prior", one), ("filtered", filtered)):
+        print(f"  {name}")
+        for s in range(grid.n_sectors):
+            n = tally.cell_pings[s, bands].sum(axis=0)
+            o = tally.occupied[s, bands].sum(axis=0)
+            p = tally.p_sum[s, bands].sum(axis=0)
+            edges = cal.PROBABILITY_EDGES
+            cells = [f"[{edges[k]:g}, {edges[k + 1]:g}) {int(n[k])}: "
+                     f"{p[k] / n[k]:.3f} → {o[k] / n[k]:.3f}"
+                     for k in range(len(n)) if n[k] >= 200 and edges[k] >= 0.01]
+            print(f"    sector {s}: " + "   ".join(cells))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
-                                         "localise", "retention"))
+                                         "localise", "retention", "oneping"))
     parser.add_argument("--sonar", default="three-fan",
                         help="behind-faces, sectors, retention: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
+    parser.add_argument("--explanation", default="joint", choices=("joint", "pairwise"),
+                        help="oneping: how a ping's evidence is shared [joint]")
+    parser.add_argument("--bearings", type=int, default=4, help="oneping: bearing points [4]")
+    parser.add_argument("--ranges", type=int, default=2, help="oneping: range points [2]")
+    parser.add_argument("--point-obstacles", action="store_true",
+                        help="oneping: simulate each obstacle as one point at its nearest point")
     args = parser.parse_args()
-    if args.what == "behind-faces":
+    if args.what == "oneping":
+        oneping(args.sonar, args.maps, args.seed, explanation=args.explanation,
+                bearings=args.bearings, ranges=args.ranges,
+                point_obstacles=args.point_obstacles)
+    elif args.what == "behind-faces":
         behind_faces(args.sonar, args.maps, args.seed)
     elif args.what == "retention":
         retention(args.sonar)
