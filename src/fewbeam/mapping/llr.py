@@ -529,9 +529,9 @@ def _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q):
     return top + math.log(tot) - log_q
 
 
-@jit(error_model="numpy")
+@jit(fastmath=FASTMATH, error_model="numpy")
 def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, chosen, pick, w,
-                     vals, log_face, log_body, ring_params, n_mapped, n_front, log_q,
+                     vals, work32, log_face, log_body, ring_params, n_mapped, n_front, log_q,
                      log_prior_odds, limit, out):
     """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily.
 
@@ -550,31 +550,54 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, ch
     lam = cells[0]
     body = cells[1]
     own = cells[2]
+    arg = work32[0]                     # float32 passes of their own, so that they vectorise
+    res = work32[1]
     for i in range(extra.size):
         extra[i] = 0.0
     for s in range(n_sectors):
+        top_s = peak[s]
+        tot_s = total[s]
+        lam_s = lam[s]
         for n in range(n_pad):
             chosen[s, n] = 0
-            lam[s, n] = peak[s, n] + math.log(max(total[s, n], 1e-300)) - log_q
+            arg[n] = np.float32(max(tot_s[n], 1e-30))
+        for n in range(n_pad):
+            res[n] = log_f32(arg[n])
+        for n in range(n_pad):
+            lam_s[n] = top_s[n] + res[n] - log_q
     for s in range(n_sectors):
+        lam_s = lam[s]
+        own_s = own[s]
+        body_s = body[s]
         for n in range(n_rings):
             near = -1e30
             for j in range(1, n_front + 1):
                 if n - j >= 0 and face_heard[n - j] > 0.5:
-                    near = max(near, lam[s, n - j])
-            body[s, n] = log_body[s, n] + min(near, 0.0)
-            a = log_face[s, n] + lam[s, n]
-            b = body[s, n]
-            own[s, n] = max(a, b) + math.log1p(math.exp(-abs(a - b)))
+                    near = max(near, lam_s[n - j])
+            body_s[n] = log_body[s, n] + min(near, 0.0)
+            a = log_face[s, n] + lam_s[n]
+            own_s[n] = max(a, body_s[n])
+            arg[n] = np.float32(-abs(a - body_s[n]))
+        for n in range(n_rings):
+            res[n] = log_f32(np.float32(1.0) + exp_nonpositive_f32(arg[n]))
+        for n in range(n_rings):
+            own_s[n] += res[n]
     gain = cells[3]                     # ω + Λ̃: the posterior log-odds of a cell alone
     for s in range(n_sectors):
+        own_s = own[s]
+        gain_s = gain[s]
+        if s < n_mapped:
+            src = belief[s]
+            for n in range(n_rings):
+                p = min(max(src[n], 1e-30), 1.0 - 1e-12)
+                arg[n] = np.float32(p / (1.0 - p))
+            for n in range(n_rings):
+                res[n] = log_f32(arg[n])
+        else:
+            for n in range(n_rings):
+                res[n] = log_prior_odds
         for n in range(n_rings):
-            if s < n_mapped:
-                p = min(max(belief[s, n], 1e-300), 1.0 - 1e-16)
-                omega = math.log(p) - math.log1p(-p)
-            else:
-                omega = log_prior_odds
-            gain[s, n] = omega + own[s, n] if informative[n] > 0.5 else -1e300
+            gain_s[n] = res[n] + own_s[n] if informative[n] > 0.5 else -1e300
     n_picks = 0
     while n_picks < MAX_PICKS:
         best = 0.0
@@ -755,8 +778,8 @@ def llr_into(out, intensity, belief, layout, scratch):
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
     if joint:
         _explain_jointly(cells[0], cells[1], belief, x, jsnr, jl1p, jgath, jextra, jcells,
-                         jchosen, jpick, jw, jvals, log_face, log_body, ring_params, n_mapped,
-                         n_front, log_q, log_prior_odds, limit, out)
+                         jchosen, jpick, jw, jvals, work32, log_face, log_body, ring_params,
+                         n_mapped, n_front, log_q, log_prior_odds, limit, out)
     else:
         _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
                       ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out)
