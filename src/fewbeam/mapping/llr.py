@@ -504,6 +504,21 @@ a pulse enters its first bin and the next (``samples_per_resolution`` = 1), and 
 points of one ring may start one bin apart."""
 
 
+@inline
+def _log_add(a, b):
+    """ln(e^a + e^b), float64."""
+    return max(a, b) + math.log1p(math.exp(-abs(a - b)))
+
+
+@inline
+def _add_echo(extra, weights, jsnr, jgath, s, n, sign):
+    """Add (``sign`` = 1) or remove (−1) cell (s, n)'s echo, its points' SNRs weighted by
+    ``weights``, to the background ``extra`` of the bins it enters."""
+    for q in range(jsnr.shape[1]):
+        for t in range(jsnr.shape[2]):
+            extra[jgath[q, t, n]] += sign * weights[q] * jsnr[s, q, t, n]
+
+
 @jit(error_model="numpy")
 def _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q):
     """Λ of cell (s, n) with the chosen obstacles' echoes ``extra`` as part of the background."""
@@ -530,8 +545,8 @@ def _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q):
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, chosen, pick, w,
-                     vals, work32, log_face, log_body, ring_params, n_mapped, n_front, log_q,
+def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, pick, w, vals,
+                     work32, log_face, log_body, ring_params, n_mapped, n_front, log_q,
                      log_prior_odds, limit, out):
     """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily.
 
@@ -544,7 +559,6 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, ch
     n_sectors, n_pad = peak.shape
     n_rings = out.shape[1]
     n_q = jsnr.shape[1]
-    n_taps = jsnr.shape[2]
     informative = ring_params[0]
     face_heard = ring_params[2]
     lam = cells[0]
@@ -559,7 +573,6 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, ch
         tot_s = total[s]
         lam_s = lam[s]
         for n in range(n_pad):
-            chosen[s, n] = 0
             arg[n] = np.float32(max(tot_s[n], 1e-30))
         for n in range(n_pad):
             res[n] = log_f32(arg[n])
@@ -622,19 +635,15 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, ch
             tot += w[n_picks, q]
         for q in range(n_q):
             w[n_picks, q] /= tot
-            for t in range(n_taps):
-                extra[jgath[q, t, bn]] += w[n_picks, q] * jsnr[bs, q, t, bn]
-        chosen[bs, bn] = 1
-        gain[bs, bn] = -1e300
+        _add_echo(extra, w[n_picks], jsnr, jgath, bs, bn, 1.0)
+        gain[bs, bn] = -1e300               # chosen: never again
         pick[0, n_picks] = bs
         pick[1, n_picks] = bn
         n_picks += 1
         for s in range(n_sectors):
             for n in range(max(bn - NEIGHBOUR_RINGS, 0), min(bn + NEIGHBOUR_RINGS + 1, n_rings)):
                 lam[s, n] = _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q)
-                a = log_face[s, n] + lam[s, n]
-                b = body[s, n]
-                value = max(a, b) + math.log1p(math.exp(-abs(a - b)))
+                value = _log_add(log_face[s, n] + lam[s, n], body[s, n])
                 if gain[s, n] > -1e299:         # (not chosen, informative)
                     gain[s, n] += value - own[s, n]
                 own[s, n] = value
@@ -642,16 +651,10 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, ch
     for k in range(n_picks):
         s = pick[0, k]
         n = pick[1, k]
-        for q in range(n_q):
-            for t in range(n_taps):
-                extra[jgath[q, t, n]] -= w[k, q] * jsnr[s, q, t, n]
+        _add_echo(extra, w[k], jsnr, jgath, s, n, -1.0)
         value = _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q)
-        for q in range(n_q):
-            for t in range(n_taps):
-                extra[jgath[q, t, n]] += w[k, q] * jsnr[s, q, t, n]
-        a = log_face[s, n] + value
-        b = body[s, n]
-        own[s, n] = max(a, b) + math.log1p(math.exp(-abs(a - b)))
+        _add_echo(extra, w[k], jsnr, jgath, s, n, 1.0)
+        own[s, n] = _log_add(log_face[s, n] + value, body[s, n])
     for s in range(n_mapped):
         for n in range(n_rings):
             out[s, n] = min(max(own[s, n], -limit), limit) * informative[n]
@@ -701,7 +704,6 @@ class LLRScratch(NamedTuple):
     work32: np.ndarray
     jextra: np.ndarray          # echoes of the chosen obstacles, per padded intensity index
     jcells: np.ndarray          # (4, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃
-    jchosen: np.ndarray         # (S, n_pad) int64
     jpick: np.ndarray           # (2, MAX_PICKS) int64
     jw: np.ndarray              # (MAX_PICKS, Q) echo weights of each pick
     jvals: np.ndarray           # (Q,)
@@ -721,7 +723,7 @@ def llr_into(out, intensity, belief, layout, scratch):
      n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
      joint, jsnr, jl1p, jgath) = layout
     (x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32,
-     jextra, jcells, jchosen, jpick, jw, jvals) = scratch
+     jextra, jcells, jpick, jw, jvals) = scratch
     n_beams, n_bins = intensity.shape
     for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
         dst = x[b * row_width + margin:b * row_width + margin + n_bins]
@@ -778,7 +780,7 @@ def llr_into(out, intensity, belief, layout, scratch):
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
     if joint:
         _explain_jointly(cells[0], cells[1], belief, x, jsnr, jl1p, jgath, jextra, jcells,
-                         jchosen, jpick, jw, jvals, work32, log_face, log_body, ring_params,
+                         jpick, jw, jvals, work32, log_face, log_body, ring_params,
                          n_mapped, n_front, log_q, log_prior_odds, limit, out)
     else:
         _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
@@ -895,20 +897,23 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         cells32 = np.zeros((1, 1, 1), dtype=np.float32)
         loudest = np.zeros(1, dtype=np.float32)
         loud = np.zeros(1, dtype=np.intp)
-    joint = getattr(model, "explanation", "pairwise") == "joint"
+    joint = model.explanation == "joint"
     n_q = n_p * n_u
-    snr_all = g / np.clip(1.0 - g, 1e-300, None)                   # (S·P·U, BT, N)
-    jsnr = np.ascontiguousarray(snr_all.reshape(n_sectors, n_q, n_taps, n_rings))
+    if joint:                   # the joint explanation's tables (a pairwise model: dummies)
+        jsnr = np.ascontiguousarray((g / np.clip(1.0 - g, 1e-300, None))
+                                    .reshape(n_sectors, n_q, n_taps, n_rings))
+        jg = np.empty((n_q, n_taps, n_rings), dtype=np.intp)
+        for q in range(n_q):
+            flat = model.gather[q % n_u]                             # (BT, N) b·K + k
+            jg[q] = (flat // n_bins) * row_width + margin + flat % n_bins
+    else:
+        jsnr = np.zeros((1, 1, 1, 1))
+        jg = np.zeros((1, 1, 1), dtype=np.intp)
     jl1p = np.log1p(jsnr)
-    jg = np.empty((n_q, n_taps, n_rings), dtype=np.intp)
-    for q in range(n_q):
-        flat = model.gather[q % n_u]                                 # (BT, N) b·K + k
-        jg[q] = (flat // n_bins) * row_width + margin + flat % n_bins
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
                          np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)),
                          np.zeros((6, n_pad), dtype=np.float32),
                          np.zeros(x.size), np.zeros((4, n_sectors, n_pad)),
-                         np.zeros((n_sectors, n_pad), dtype=np.int64),
                          np.zeros((2, MAX_PICKS), dtype=np.int64), np.zeros((MAX_PICKS, n_q)),
                          np.zeros(n_q))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,

@@ -56,6 +56,7 @@ levels come from the (true) simulation.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -311,8 +312,9 @@ class MeasurementModel:
                  *self.layout())
         return out
 
-    def own_evidence(self, intensity: np.ndarray) -> np.ndarray:
-        """Λ̃ of every sector (guards last) and ring, before explaining away (NumPy)."""
+    def _face_and_body(self, intensity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Λ of every sector (guards last) and ring, and the body term ln η + min(0, F) with
+        F the largest Λ of the ``n_front`` nearer rings where a face may be heard (NumPy)."""
         x = (intensity * self.inv_background).ravel()
         n_sectors, n_p, n_u = self.quadrature_shape
         taps = x[self.gather]                                                   # (U, B·T, N)
@@ -320,12 +322,17 @@ class MeasurementModel:
         ell = np.einsum("kutn,utn->kun", g, taps)                               # (S·P, U, N)
         ell = ell.reshape(n_sectors, n_p * n_u, -1) + self.const
         peak = ell.max(axis=1)
-        own = peak + np.log(np.exp(ell - peak[:, None, :]).sum(axis=1)) - self.log_q  # Λ
-        near = np.full(own.shape, -np.inf)          # the largest Λ of the n_front nearer rings
-        face = np.where(self.face_heard, own, -np.inf)         # (where a face may be heard)
-        for j in range(1, min(self.n_front, own.shape[1] - 1) + 1):
+        lam = peak + np.log(np.exp(ell - peak[:, None, :]).sum(axis=1)) - self.log_q  # Λ
+        near = np.full(lam.shape, -np.inf)          # the largest Λ of the n_front nearer rings
+        face = np.where(self.face_heard, lam, -np.inf)         # (where a face may be heard)
+        for j in range(1, min(self.n_front, lam.shape[1] - 1) + 1):
             near[:, j:] = np.maximum(near[:, j:], face[:, :-j])
-        return np.logaddexp(self.log_face + own, self.log_body + np.minimum(near, 0.0))
+        return lam, self.log_body + np.minimum(near, 0.0)
+
+    def own_evidence(self, intensity: np.ndarray) -> np.ndarray:
+        """Λ̃ of every sector (guards last) and ring, before explaining away (NumPy)."""
+        lam, body = self._face_and_body(intensity)
+        return np.logaddexp(self.log_face + lam, body)
 
     def llr_reference(self, intensity: np.ndarray, belief=None) -> np.ndarray:
         """Test oracle: :meth:`llr_from_intensity` in NumPy and float64."""
@@ -338,6 +345,15 @@ class MeasurementModel:
         llr *= self.informative                 # no data, no evidence
         return llr
 
+    @functools.cached_property
+    def _joint_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The point hypotheses' SNR per (sector, point, tap, ring) and each tap's bin per
+        (point, tap, ring), for :meth:`_explain_jointly` (built once)."""
+        n_sectors, n_p, n_u = self.quadrature_shape
+        g = self.g.reshape(n_sectors, n_p * n_u, *self.g.shape[1:])
+        gather = np.stack([self.gather[q % n_u] for q in range(n_p * n_u)])
+        return g / np.clip(1.0 - g, 1e-300, None), gather
+
     def _explain_jointly(self, intensity: np.ndarray, belief: np.ndarray) -> np.ndarray:
         """LLR of the grid's cells, the ping explained by a greedy set of obstacles (NumPy).
 
@@ -348,14 +364,10 @@ class MeasurementModel:
         the unconditional Λ of the nearer rings.
         """
         n_sectors, n_p, n_u = self.quadrature_shape
-        n_q = n_p * n_u
         n_rings = self.grid.n_rings
         x = (intensity * self.inv_background).ravel()
-        g = self.g.reshape(n_sectors, n_q, *self.g.shape[1:])        # (S, Q, BT, N)
-        snr = g / np.clip(1.0 - g, 1e-300, None)
-        l1p = np.log1p(snr)
-        gather = np.stack([self.gather[q % n_u] for q in range(n_q)])  # (Q, BT, N)
-        log_q = math.log(n_q)
+        snr, gather = self._joint_tables
+        log_q = self.log_q
 
         def cell_ell(s, n, extra):
             idx = gather[:, :, n]
@@ -364,13 +376,7 @@ class MeasurementModel:
             return (sp / (1.0 + sp) * (x[idx] / (1.0 + e)) - np.log1p(sp)).sum(axis=1)
 
         extra = np.zeros(x.size)
-        ell = (snr / (1.0 + snr) * x[gather][None] - l1p).sum(axis=2)   # (S, Q, N)
-        lam = logsumexp(ell, axis=1) - log_q
-        near = np.full(lam.shape, -np.inf)
-        face = np.where(self.face_heard, lam, -np.inf)
-        for j in range(1, min(self.n_front, n_rings - 1) + 1):
-            near[:, j:] = np.maximum(near[:, j:], face[:, :-j])
-        body = self.log_body + np.minimum(near, 0.0)
+        lam, body = self._face_and_body(intensity)
         own = np.logaddexp(self.log_face + lam, body)
         p = np.clip(belief, 1e-300, 1.0 - 1e-16)
         omega = np.full(own.shape, self.log_prior_odds)
