@@ -56,7 +56,6 @@ from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
 from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_table
-from fewbeam.mapping.measurement import MeasurementModel
 from fewbeam.world import Obstacles, Pose
 
 FINE_BEARINGS = 16
@@ -371,10 +370,7 @@ def joint(maps: int, seed: int) -> None:
 
 def _fine_model(model):
     """``model`` with :data:`FINE_BEARINGS` bearing points per sector (2 range points)."""
-    return MeasurementModel(model.grid, model.estimate,
-                            target_strength_db=model.target_strength_db,
-                            obstacle_radius_m=model.obstacle_radius_m,
-                            bearing_points=FINE_BEARINGS, range_points=2)
+    return model.variant(bearing_points=FINE_BEARINGS, range_points=2)
 
 
 def localise(maps: int, seed: int, *, stride: int = 3) -> None:
@@ -458,11 +454,8 @@ def retention(sonar: str, *, pings: int = 12, range_m: float = 40.0, points: int
 
 def _variant(sc, explanation: str, bearings: int, ranges: int):
     """``sc`` with another measurement model (explanation and quadrature)."""
-    mm = sc.measurement
-    return dataclasses.replace(sc, measurement=MeasurementModel(
-        mm.grid, mm.estimate, target_strength_db=mm.target_strength_db,
-        obstacle_radius_m=mm.obstacle_radius_m, bearing_points=bearings, range_points=ranges,
-        explanation=explanation))
+    return dataclasses.replace(sc, measurement=sc.measurement.variant(
+        explanation=explanation, bearing_points=bearings, range_points=ranges))
 
 
 def oneping(sonar: str, maps: int, seed: int, *, explanation: str, bearings: int, ranges: int,

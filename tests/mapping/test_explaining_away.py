@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fewbeam.mapping.measurement import EXPLANATIONS, LLR_LIMIT, MeasurementModel, body_probability
+from fewbeam.mapping.measurement import EXPLANATIONS, LLR_LIMIT, body_probability
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Obstacles, Pose
@@ -28,8 +28,7 @@ def explained(mm, explanation):
     """``mm`` with the given explanation (the scenario's model is the default, joint)."""
     if mm.explanation == explanation:
         return mm
-    return MeasurementModel(mm.grid, mm.estimate, target_strength_db=mm.target_strength_db,
-                            obstacle_radius_m=mm.obstacle_radius_m, explanation=explanation)
+    return mm.variant(explanation=explanation)
 
 
 def _pings(scenario, n=12):

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from fewbeam.mapping.llr import NEIGHBOUR_RINGS
-from fewbeam.mapping.measurement import MeasurementModel
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Pose
@@ -27,8 +26,7 @@ def scenario(request):
 
 
 def pairwise(mm):
-    return MeasurementModel(mm.grid, mm.estimate, target_strength_db=mm.target_strength_db,
-                            obstacle_radius_m=mm.obstacle_radius_m, explanation="pairwise")
+    return mm.variant(explanation="pairwise")
 
 
 def point_echo(mm, sector, ring, point=0):
@@ -113,3 +111,13 @@ def test_where_nothing_is_heard_both_explanations_agree(scenario):
     other = pairwise(mm).llr_from_intensity(intensity, belief)
     quiet = (own[:mm.n_mapped] < 0.0) & far[None, :]
     np.testing.assert_allclose(joint[quiet], other[quiet], atol=1e-3)
+
+
+def test_a_variant_keeps_every_other_option(scenario):
+    mm = scenario.measurement
+    other = mm.variant(explanation="pairwise")
+    assert other.explanation == "pairwise" and mm.explanation == "joint"
+    assert other.quadrature_shape == mm.quadrature_shape
+    np.testing.assert_array_equal(other.g, mm.g)
+    np.testing.assert_array_equal(other.log_body, mm.log_body)
+    assert mm.variant(bearing_points=8).quadrature_shape[1] == 8

@@ -184,6 +184,10 @@ class MeasurementModel:
             raise ValueError(f"explanation must be one of {', '.join(EXPLANATIONS)}; "
                              f"got {explanation!r}")
         self.explanation = explanation
+        self._options = dict(target_strength_db=target_strength_db,
+                             obstacle_radius_m=obstacle_radius_m, guard_span_deg=guard_span_deg,
+                             bearing_points=bearing_points, range_points=range_points,
+                             explanation=explanation)
         self.grid = grid
         self.estimate = estimate
         self.target_strength_db = float(target_strength_db)
@@ -269,6 +273,11 @@ class MeasurementModel:
         self.log_face = np.log1p(-eta)
         self.n_front = max(1, body_rings(self.obstacle_radius_m, grid.cell_length_m))
         self._layout = None                   # the compiled kernel's layout, on first use
+
+    def variant(self, **changes) -> MeasurementModel:
+        """A model of the same grid and estimated sea with some options changed, e.g.
+        ``variant(explanation="pairwise")`` or ``variant(bearing_points=16)``."""
+        return MeasurementModel(self.grid, self.estimate, **{**self._options, **changes})
 
     def layout(self) -> tuple[LLRLayout, LLRScratch]:
         """The compiled LLR's layout (built once per model) and a scratch of its own.
