@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import FASTMATH, exp_f32, exp_nonpositive_f32, inline, jit, log_f32
+from ..jit import FASTMATH, exp_f32, exp_nonpositive_f32, helper, inline, jit, log_f32
 
 # --------------------------------------------------------------------------- measurement
 # Fast compiled per-cell LLR of one ping, for fusing into bigger compiled loops.
@@ -504,6 +504,20 @@ a pulse enters its first bin and the next (``samples_per_resolution`` = 1), and 
 points of one ring may start one bin apart."""
 
 
+_PICK_BLOCK = 16
+"""Rings per block whose largest gain the greedy search keeps, so that a pick scans the
+blocks and one block rather than every cell."""
+
+
+@helper(fastmath=FASTMATH, error_model="numpy")
+def _block_top(gain_s, j, n_rings):
+    """The largest of ``gain_s`` over block ``j`` of :data:`_PICK_BLOCK` rings."""
+    top = -1e300
+    for n in range(j * _PICK_BLOCK, min((j + 1) * _PICK_BLOCK, n_rings)):
+        top = max(top, gain_s[n])
+    return top
+
+
 @inline
 def _log_add(a, b):
     """ln(e^a + e^b), float64."""
@@ -511,41 +525,85 @@ def _log_add(a, b):
 
 
 @inline
-def _add_echo(extra, weights, jsnr, jgath, s, n, sign):
+def _add_echo(extra, weights, rsnr, rgath, s, n, sign):
     """Add (``sign`` = 1) or remove (−1) cell (s, n)'s echo, its points' SNRs weighted by
     ``weights``, to the background ``extra`` of the bins it enters."""
-    for q in range(jsnr.shape[1]):
-        for t in range(jsnr.shape[2]):
-            extra[jgath[q, t, n]] += sign * weights[q] * jsnr[s, q, t, n]
-
-
-@jit(error_model="numpy")
-def _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q):
-    """Λ of cell (s, n) with the chosen obstacles' echoes ``extra`` as part of the background."""
-    n_q, n_taps = jsnr.shape[1], jsnr.shape[2]
-    top = -1e300
-    for q in range(n_q):
-        acc = 0.0
-        for t in range(n_taps):
-            b = jgath[q, t, n]
-            sv = jsnr[s, q, t, n]
-            e = extra[b]
-            if e == 0.0:
-                acc += sv / (1.0 + sv) * x[b] - jl1p[s, q, t, n]
-            else:
-                den = 1.0 + e
-                sp = sv / den
-                acc += sp / (1.0 + sp) * (x[b] / den) - math.log1p(sp)
-        vals[q] = acc
-        top = max(top, acc)
-    tot = 0.0
-    for q in range(n_q):
-        tot += math.exp(max(vals[q] - top, -80.0))
-    return top + math.log(tot) - log_q
+    n_q = weights.size
+    for t in range(rsnr.shape[1]):
+        for q in range(n_q):
+            k = s * n_q + q
+            extra[rgath[n, t, k]] += sign * weights[q] * rsnr[n, t, k]
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, pick, w, vals,
+def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log_q, lam):
+    """Λ of the cells (s, n), s_lo ≤ s < s_hi and n_lo ≤ n < n_hi, with the chosen obstacles'
+    echoes ``extra`` as part of the background, into ``lam[s, n]``.  Each cell's quadrature
+    log-likelihood ratios are left in ``rwork[1]``, by ring, then sector, then point.
+
+    ``rsnr`` and ``rgath`` are (ring, tap, sector · point), so that a ring's taps are
+    contiguous.  Vectorised: each tap's x'·s'/(1 + s') (x' = x/(1 + e), s' = s/(1 + e)) in
+    one float64 pass; every ln(1 + s') in a float32 pass of its own (absolute error
+    < 1e-7·max(1, ln(1 + s')), where the float64 ``log1p`` stays scalar); the log-sum-exp's
+    exponentials likewise.
+    """
+    n_taps = rsnr.shape[1]
+    n_q = rsnr.shape[2] // lam.shape[0]
+    k_lo = s_lo * n_q
+    width = (s_hi - s_lo) * n_q
+    n_w = n_hi - n_lo
+    term = rwork[0]
+    acc = rwork[1]
+    d32 = r32[0]
+    l32 = r32[1]
+    tinv = rwork[2]                     # 1/(1 + e) and x/(1 + e) of each point's tap, tiled
+    txv = rwork[3]                      # over the sectors (a division per bin, not per cell)
+    n_s = s_hi - s_lo
+    for i in range(n_w):
+        for t in range(n_taps):
+            snr = rsnr[n_lo + i, t]
+            gat = rgath[n_lo + i, t]
+            for q in range(n_q):
+                b = gat[q]
+                iv = 1.0 / (1.0 + extra[b])
+                xv = x[b] * iv
+                for s in range(n_s):
+                    tinv[s * n_q + q] = iv
+                    txv[s * n_q + q] = xv
+            base = (i * n_taps + t) * width
+            for k in range(width):
+                sp = snr[k_lo + k] * tinv[k]
+                d = 1.0 + sp
+                term[base + k] = sp / d * txv[k]
+                d32[base + k] = np.float32(min(d, 1e30))
+    for k in range(n_w * n_taps * width):
+        l32[k] = log_f32(d32[k])
+    for i in range(n_w):
+        dst = i * width
+        for k in range(width):
+            acc[dst + k] = 0.0
+        for t in range(n_taps):
+            src = (i * n_taps + t) * width
+            for k in range(width):
+                acc[dst + k] += term[src + k] - np.float64(l32[src + k])
+    for c in range(n_w * n_s):
+        top = acc[c * n_q]
+        for q in range(1, n_q):
+            top = max(top, acc[c * n_q + q])
+        term[c] = top
+        for q in range(n_q):
+            d32[c * n_q + q] = np.float32(max(acc[c * n_q + q] - top, -80.0))
+    for k in range(n_w * width):
+        l32[k] = exp_nonpositive_f32(d32[k])
+    for c in range(n_w * n_s):
+        tot = 0.0
+        for q in range(n_q):
+            tot += np.float64(l32[c * n_q + q])
+        lam[s_lo + c % n_s, n_lo + c // n_s] = term[c] + math.log(tot) - log_q
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w, rwork, r32,
                      work32, log_face, log_body, ring_params, n_mapped, n_front, log_q,
                      log_prior_odds, limit, out):
     """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily.
@@ -558,7 +616,8 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, pi
     """
     n_sectors, n_pad = peak.shape
     n_rings = out.shape[1]
-    n_q = jsnr.shape[1]
+    n_q = w.shape[1]
+    vals = rwork[1]
     informative = ring_params[0]
     face_heard = ring_params[2]
     lam = cells[0]
@@ -611,21 +670,31 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, pi
                 res[n] = log_prior_odds
         for n in range(n_rings):
             gain_s[n] = res[n] + own_s[n] if informative[n] > 0.5 else -1e300
+    top_of = cells[4]                   # each block of _PICK_BLOCK rings' largest gain
+    n_blocks = -(-n_rings // _PICK_BLOCK)
+    for s in range(n_sectors):
+        for j in range(n_blocks):
+            top_of[s, j] = _block_top(gain[s], j, n_rings)
     n_picks = 0
     while n_picks < MAX_PICKS:
-        best = 0.0
+        best = 0.0                      # the first largest, by sector then ring, as a scan
         bs = -1
-        bn = -1
+        bj = -1
         for s in range(n_sectors):
-            for n in range(n_rings):
-                if gain[s, n] > best:
-                    best = gain[s, n]
+            for j in range(n_blocks):
+                if top_of[s, j] > best:
+                    best = top_of[s, j]
                     bs = s
-                    bn = n
+                    bj = j
         if bs < 0:
             break
+        bn = bj * _PICK_BLOCK
+        for n in range(bj * _PICK_BLOCK, min((bj + 1) * _PICK_BLOCK, n_rings)):
+            if gain[bs, n] == best:
+                bn = n
+                break
         # the chosen cell's echo: its points weighted by their likelihood (given S)
-        _cell_lambda(bs, bn, x, jsnr, jl1p, jgath, extra, vals, log_q)
+        _lambda_given(bn, bn + 1, bs, bs + 1, x, extra, rsnr, rgath, rwork, r32, log_q, lam)
         top = -1e300
         for q in range(n_q):
             top = max(top, vals[q])
@@ -635,26 +704,37 @@ def _explain_jointly(peak, total, belief, x, jsnr, jl1p, jgath, extra, cells, pi
             tot += w[n_picks, q]
         for q in range(n_q):
             w[n_picks, q] /= tot
-        _add_echo(extra, w[n_picks], jsnr, jgath, bs, bn, 1.0)
+        _add_echo(extra, w[n_picks], rsnr, rgath, bs, bn, 1.0)
         gain[bs, bn] = -1e300               # chosen: never again
         pick[0, n_picks] = bs
         pick[1, n_picks] = bn
         n_picks += 1
+        lo = max(bn - NEIGHBOUR_RINGS, 0)
+        hi = min(bn + NEIGHBOUR_RINGS + 1, n_rings)
+        _lambda_given(lo, hi, 0, n_sectors, x, extra, rsnr, rgath, rwork, r32, log_q, lam)
+        n_w = hi - lo
+        for s in range(n_sectors):      # Λ̃ = ln(e^{ln(1−η) + Λ} + e^{body}), in float32 passes
+            for n in range(lo, hi):
+                a = log_face[s, n] + lam[s, n]
+                arg[s * n_w + n - lo] = np.float32(-abs(a - body[s, n]))
+        for i in range(n_sectors * n_w):
+            res[i] = log_f32(np.float32(1.0) + exp_nonpositive_f32(arg[i]))
         for s in range(n_sectors):
-            for n in range(max(bn - NEIGHBOUR_RINGS, 0), min(bn + NEIGHBOUR_RINGS + 1, n_rings)):
-                lam[s, n] = _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q)
-                value = _log_add(log_face[s, n] + lam[s, n], body[s, n])
+            for n in range(lo, hi):
+                value = max(log_face[s, n] + lam[s, n], body[s, n]) + res[s * n_w + n - lo]
                 if gain[s, n] > -1e299:         # (not chosen, informative)
                     gain[s, n] += value - own[s, n]
                 own[s, n] = value
+            for j in range(lo // _PICK_BLOCK, (hi - 1) // _PICK_BLOCK + 1):
+                top_of[s, j] = _block_top(gain[s], j, n_rings)
     # the cells of S: given S less themselves
     for k in range(n_picks):
         s = pick[0, k]
         n = pick[1, k]
-        _add_echo(extra, w[k], jsnr, jgath, s, n, -1.0)
-        value = _cell_lambda(s, n, x, jsnr, jl1p, jgath, extra, vals, log_q)
-        _add_echo(extra, w[k], jsnr, jgath, s, n, 1.0)
-        own[s, n] = _log_add(log_face[s, n] + value, body[s, n])
+        _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
+        _lambda_given(n, n + 1, s, s + 1, x, extra, rsnr, rgath, rwork, r32, log_q, lam)
+        _add_echo(extra, w[k], rsnr, rgath, s, n, 1.0)
+        own[s, n] = _log_add(log_face[s, n] + lam[s, n], body[s, n])
     for s in range(n_mapped):
         for n in range(n_rings):
             out[s, n] = min(max(own[s, n], -limit), limit) * informative[n]
@@ -683,9 +763,8 @@ class LLRLayout(NamedTuple):
     margin: int                 # leading zeros of a row (taps before bin 0)
     fused: bool                 # which layout
     joint: bool                 # explain each ping jointly (a greedy set of obstacles)
-    jsnr: np.ndarray            # (S, Q, BT, N) SNR of every point and tap
-    jl1p: np.ndarray            # (S, Q, BT, N) ln(1 + SNR)
-    jgath: np.ndarray           # (Q, BT, N) index of each tap in the padded intensity
+    rsnr: np.ndarray            # (N, BT, S·Q) SNR of every tap of every point, ring-major
+    rgath: np.ndarray           # (N, BT, S·Q) where each is read in the padded intensity
 
 
 class LLRScratch(NamedTuple):
@@ -703,10 +782,13 @@ class LLRScratch(NamedTuple):
     rings: np.ndarray
     work32: np.ndarray
     jextra: np.ndarray          # echoes of the chosen obstacles, per padded intensity index
-    jcells: np.ndarray          # (4, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃
+    jcells: np.ndarray          # (5, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃, and
+    #                             the largest ω + Λ̃ of each block of _PICK_BLOCK rings
     jpick: np.ndarray           # (2, MAX_PICKS) int64
     jw: np.ndarray              # (MAX_PICKS, Q) echo weights of each pick
-    jvals: np.ndarray           # (Q,)
+    jwork: np.ndarray           # (4, W·BT·S·Q), W = 2·NEIGHBOUR_RINGS + 1: tap terms, ℓ per
+    #                             point, a tap's 1/(1 + e) and x/(1 + e) tiled over the sectors
+    jwork32: np.ndarray         # (2, W·BT·S·Q) float32: 1 + s', its logarithm
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
@@ -721,9 +803,9 @@ def llr_into(out, intensity, belief, layout, scratch):
     """
     (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
      n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
-     joint, jsnr, jl1p, jgath) = layout
+     joint, rsnr, rgath) = layout
     (x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32,
-     jextra, jcells, jpick, jw, jvals) = scratch
+     jextra, jcells, jpick, jw, jwork, jwork32) = scratch
     n_beams, n_bins = intensity.shape
     for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
         dst = x[b * row_width + margin:b * row_width + margin + n_bins]
@@ -779,8 +861,8 @@ def llr_into(out, intensity, belief, layout, scratch):
                     taps[u, t, n] = x[gather[u, t, n]]
         _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
     if joint:
-        _explain_jointly(cells[0], cells[1], belief, x, jsnr, jl1p, jgath, jextra, jcells,
-                         jpick, jw, jvals, work32, log_face, log_body, ring_params,
+        _explain_jointly(cells[0], cells[1], belief, x, rsnr, rgath, jextra, jcells,
+                         jpick, jw, jwork, jwork32, work32, log_face, log_body, ring_params,
                          n_mapped, n_front, log_q, log_prior_odds, limit, out)
     else:
         _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
@@ -900,28 +982,32 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
     joint = model.explanation == "joint"
     n_q = n_p * n_u
     if joint:                   # the joint explanation's tables (a pairwise model: dummies)
-        jsnr = np.ascontiguousarray((g / np.clip(1.0 - g, 1e-300, None))
-                                    .reshape(n_sectors, n_q, n_taps, n_rings))
-        jg = np.empty((n_q, n_taps, n_rings), dtype=np.intp)
+        snr = (g / np.clip(1.0 - g, 1e-300, None)).reshape(n_sectors, n_q, n_taps, n_rings)
+        rsnr = np.ascontiguousarray(snr.transpose(3, 2, 0, 1)).reshape(n_rings, n_taps,
+                                                                         n_sectors * n_q)
+        jg = np.empty((n_rings, n_taps, n_q), dtype=np.intp)
         for q in range(n_q):
             flat = model.gather[q % n_u]                             # (BT, N) b·K + k
-            jg[q] = (flat // n_bins) * row_width + margin + flat % n_bins
+            jg[:, :, q] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
+        rgath = np.ascontiguousarray(np.broadcast_to(
+            jg[:, :, None, :], (n_rings, n_taps, n_sectors, n_q))).reshape(rsnr.shape)
+        n_work = (2 * NEIGHBOUR_RINGS + 1) * rsnr.shape[1] * rsnr.shape[2]
     else:
-        jsnr = np.zeros((1, 1, 1, 1))
-        jg = np.zeros((1, 1, 1), dtype=np.intp)
-    jl1p = np.log1p(jsnr)
+        rsnr = np.zeros((1, 1, 1))
+        rgath = np.zeros((1, 1, 1), dtype=np.intp)
+        n_work = 1
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
                          np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)),
                          np.zeros((6, n_pad), dtype=np.float32),
-                         np.zeros(x.size), np.zeros((4, n_sectors, n_pad)),
+                         np.zeros(x.size), np.zeros((5, n_sectors, n_pad)),
                          np.zeros((2, MAX_PICKS), dtype=np.int64), np.zeros((MAX_PICKS, n_q)),
-                         np.zeros(n_q))
+                         np.zeros((4, n_work)), np.zeros((2, n_work), dtype=np.float32))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,
                        np.ascontiguousarray(model.inv_background, dtype=float).ravel(),
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
                        int(model.n_front), float(model.log_q), float(model.log_prior_odds),
                        float(limit), int(row_width), int(margin), bool(fused), bool(joint),
-                       jsnr, jl1p, jg)
+                       rsnr, rgath)
     return layout, scratch
 
 
