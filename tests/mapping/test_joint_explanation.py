@@ -56,6 +56,24 @@ def test_the_kernel_matches_its_oracle(scenario):
                                        rtol=1e-4, atol=1e-3)
 
 
+@pytest.mark.parametrize("options", [dict(bearing_points=16),               # blocked layout
+                                     dict(bearing_points=3, range_points=1)])  # fused, U = 1
+def test_the_kernel_matches_its_oracle_on_other_quadratures(options):
+    """The re-evaluation's ring-major tables hold for any quadrature size and either layout."""
+    sc = Scenario.build(preset("three-fan"))
+    mm = sc.measurement.variant(**options)
+    rng = np.random.default_rng(5)
+    belief = 1.0 / (1.0 + np.exp(-rng.uniform(-23.0, 23.0, sc.grid.shape)))
+    for k in range(3):
+        pose = Pose(float(rng.uniform(0, 60)), float(rng.uniform(20, 80)),
+                    float(rng.uniform(-0.5, 0.5)))
+        intensity = sc.simulator.ping(pose, sc.obstacles(k), rng).intensity
+        for prior in (sc.grid.initial_belief(), belief):
+            np.testing.assert_allclose(mm.llr_from_intensity(intensity, prior),
+                                       mm.llr_reference(intensity, prior),
+                                       rtol=1e-4, atol=1e-3)
+
+
 def test_one_echo_keeps_its_whole_evidence(scenario):
     mm = scenario.measurement
     background = 1.0 / mm.inv_background
