@@ -55,7 +55,12 @@ import fewbeam.sonar
 from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
-from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_table
+from fewbeam.mapping.coverage import (
+    body_extent_table,
+    coverage,
+    coverage_lateral_table,
+    coverage_table,
+)
 from fewbeam.world import Obstacles, Pose
 
 FINE_BEARINGS = 16
@@ -269,11 +274,12 @@ def sectors(sonar: str, maps: int, seed: int) -> None:
     sc = cal.scenario_of(sonar)
     grid = sc.grid
     table = coverage_table(grid, sc.measurement.obstacle_radius_m)
+    sides = coverage_lateral_table(grid, sc.measurement.obstacle_radius_m)
     band = (grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0)
     bins = ((0.01, 0.1), (0.1, 0.5), (0.5, 0.9), (0.99, 1.0 + 1e-12))
     tally = np.zeros((grid.n_sectors, 3, len(bins), 3))      # (count, occupied, Σp)
     for _, _, _, beliefs, _, _, gap in _episodes(sonar, maps, seed):
-        cov = coverage(beliefs, table)
+        cov = coverage(beliefs, table, sides)
         occ = (gap <= grid.cell_length_m).any(axis=1)
         for s in range(grid.n_sectors):
             p, c, o = beliefs[:, s, band], cov[:, s, band], occ[:, s, band]

@@ -44,7 +44,7 @@ from .avoidance import (
     policy_rule,
 )
 from .jit import copy_into, helper, inline, jit
-from .mapping.coverage import coverage, coverage_table
+from .mapping.coverage import coverage, coverage_lateral_table, coverage_table
 from .mapping.llr import LLRLayout, LLRScratch, llr_into
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
@@ -243,7 +243,9 @@ class OnboardSystem:
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
-        self._bodies = coverage_table(scenario.grid, scenario.measurement.obstacle_radius_m)
+        radius = scenario.measurement.obstacle_radius_m
+        self._bodies = coverage_table(scenario.grid, radius)
+        self._sides = coverage_lateral_table(scenario.grid, radius)
 
     def reset(self) -> None:
         """Back to the initial belief, with no command executed yet."""
@@ -257,8 +259,9 @@ class OnboardSystem:
 
     def coverage(self) -> np.ndarray:
         """P(part of an obstacle covers the cell), shape (n_sectors, n_rings), a new array:
-        the belief with the bodies behind believed faces (:mod:`fewbeam.mapping.coverage`)."""
-        return coverage(self._state.belief, self._bodies)
+        the belief with the bodies behind believed faces and across sector edges
+        (:mod:`fewbeam.mapping.coverage`)."""
+        return coverage(self._state.belief, self._bodies, self._sides)
 
     @property
     def yaw_rate_command_rad_s(self) -> float | None:

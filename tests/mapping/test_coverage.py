@@ -1,5 +1,5 @@
-"""The coverage marginal (docs/model.md §4.5): its body table against a Monte Carlo of
-discs on the polar grid, and its invariants."""
+"""The coverage marginal (docs/model.md §4.5): its body and lateral tables against Monte
+Carlos of discs on the polar grid, and its invariants."""
 
 from __future__ import annotations
 
@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from fewbeam.campaign.calibration import cell_distance_m
-from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_table
+from fewbeam.mapping.coverage import (
+    body_extent_table,
+    coverage,
+    coverage_lateral_table,
+    coverage_table,
+    lateral_extent_table,
+)
 from fewbeam.mapping.grid import PolarGrid
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
@@ -115,3 +121,73 @@ def test_the_coverage_table_is_the_grown_disc(fan_grid):
 def test_wrong_grid_is_refused(fan_grid):
     with pytest.raises(ValueError, match="not the same grid"):
         coverage(np.zeros((1, 10)), body_extent_table(fan_grid, RADIUS_M))
+
+
+def _lateral_monte_carlo(grid, source, target, ring, depth, rng, n=20000):
+    """P(cell (target, ring + depth) meets a disc of RADIUS_M | the disc's nearest point lies in
+    sector ``source``, in ring ``ring``): the centre's bearing uniform across ``source``, its
+    nearest point uniform in the ring.  The exact polar distance decides: the reference of
+    the lateral table."""
+    low, high = grid.sector_edges_rad[source]
+    bearing = rng.uniform(low, high, n)
+    centre = (ring + rng.uniform(0.0, 1.0, n)) * grid.cell_length_m + RADIUS_M
+    i = ring + depth
+    dist = cell_distance_m(centre, bearing, grid.ring_edges_m[i:i + 2],
+                           grid.sector_edges_rad[target:target + 1])[:, 0, 0]
+    return float((dist <= RADIUS_M).mean())
+
+
+# reference: the Monte Carlo above (20 000 discs: ±0.011 binomial at 3σ where h⊥ ~ 0.5).
+# Measured on fixed seeds for three-fan and three, sources centre and side, at 8, 15, 25
+# and 40 m and d = 0, 2, 5, 8, 10: within 0.008 everywhere.
+@pytest.mark.parametrize("source, target, side", [(1, 0, 1), (1, 2, 0), (0, 1, 0), (2, 1, 1)])
+@pytest.mark.parametrize("range_m, depth", [(8.0, 0), (8.0, 10), (15.0, 2), (40.0, 5),
+                                            (40.0, 10)])
+def test_lateral_table_matches_a_monte_carlo_of_discs(fan_grid, source, target, side,
+                                                      range_m, depth):
+    ring = int(range_m / fan_grid.cell_length_m)
+    table = lateral_extent_table(fan_grid, RADIUS_M)
+    expected = _lateral_monte_carlo(fan_grid, source, target, ring, depth,
+                                    np.random.default_rng(ring + 7 * source))
+    assert table[depth, target, side, ring + depth] == pytest.approx(expected, abs=0.02)
+
+
+def test_lateral_table_has_no_neighbour_beyond_the_fan_and_no_reach_without_a_radius(fan_grid):
+    table = lateral_extent_table(fan_grid, RADIUS_M)
+    assert table.shape == (math.ceil(2 * RADIUS_M / fan_grid.cell_length_m) + 1,
+                           fan_grid.shape[0], 2, fan_grid.shape[1])
+    assert np.all((table >= 0.0) & (table <= 1.0))
+    assert np.all(table[:, 0, 0] == 0.0) and np.all(table[:, -1, 1] == 0.0)
+    assert np.all(lateral_extent_table(fan_grid, 0.0) == 0.0)
+    # a disc reaches a neighbour only across a gap narrower than its radius
+    apart = PolarGrid(np.array([[-0.5, -0.3], [0.3, 0.5]]), 0.5, 200)
+    far = lateral_extent_table(apart, 1.0)
+    assert np.all(far[:, :, :, 10:] == 0.0)                      # beyond 5 m the gap > 1.7 m
+    assert far[:, 1, 0, :4].max() > 0.0                          # near the vehicle it does not
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lateral_coverage_only_adds_and_stays_a_probability(fan_grid, seed):
+    rng = np.random.default_rng(seed)
+    belief = rng.uniform(0.0, 1.0, (4,) + fan_grid.shape) ** 8
+    body = coverage_table(fan_grid, RADIUS_M)
+    lateral = coverage_lateral_table(fan_grid, RADIUS_M)
+    with_sides = coverage(belief, body, lateral)
+    assert np.all(with_sides >= coverage(belief, body)) and np.all(with_sides <= 1.0)
+
+
+def test_a_centre_face_covers_the_side_cells_beside_it(fan_grid):
+    belief = np.full(fan_grid.shape, 1e-6)
+    ring = int(40.0 / fan_grid.cell_length_m)
+    belief[1, ring] = 0.99                                      # a face in the centre sector
+    body = coverage_table(fan_grid, RADIUS_M)
+    lateral = coverage_lateral_table(fan_grid, RADIUS_M)
+    cov = coverage(belief, body, lateral)
+    for side, k in ((0, 1), (2, 0)):
+        np.testing.assert_allclose(cov[side, ring:ring + 5],
+                                   0.99 * (1 - 1e-6) * lateral[:5, side, k, ring:ring + 5]
+                                   .diagonal(), rtol=1e-12)
+        assert cov[side, ring + 3] > 0.3                        # a 5 m centre sector at 40 m
+    np.testing.assert_array_equal(coverage(belief, body)[1], cov[1])   # the centre: unchanged
+    with pytest.raises(ValueError, match="not the same grid"):
+        coverage(belief, body, lateral[:, :2])

@@ -49,7 +49,7 @@ from tqdm import tqdm  # noqa: E402
 
 from .._config import ConfigError, check_output_directory  # noqa: E402
 from ..episode import Outcome, run_episode, warm_up  # noqa: E402
-from ..mapping.coverage import coverage, coverage_table  # noqa: E402
+from ..mapping.coverage import coverage, coverage_lateral_table, coverage_table  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
 from ..sonar import PRESETS, load_sonar  # noqa: E402
 from .runner import die_with_parent, duration, streams  # noqa: E402
@@ -281,6 +281,7 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
     policy = sc.policy("auto")
     tally = Tally.empty(sc.grid)
     bodies = coverage_table(sc.grid, sc.measurement.obstacle_radius_m)
+    sides = coverage_lateral_table(sc.grid, sc.measurement.obstacle_radius_m)
     for map_id in map_ids:
         map_rng, sensor, motion = streams(seed, STREAMS_EXPERIMENT, map_id)
         obstacles = sc.obstacles(map_rng)
@@ -288,7 +289,7 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
         history = result.history
         if history["belief"] and history["belief"][0] is not None:
             poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-            beliefs = coverage(np.stack(history["belief"]), bodies)
+            beliefs = coverage(np.stack(history["belief"]), bodies, sides)
             score_pings(tally, sc.grid, obstacles, poses, beliefs)
         tally.episodes += 1
         tally.outcomes[str(result.outcome)] = tally.outcomes.get(str(result.outcome), 0) + 1

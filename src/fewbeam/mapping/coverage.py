@@ -12,12 +12,16 @@ length l (the event ``fewbeam calibrate`` counts as occupied) is therefore
 at least
 
 .. math:: \mathrm{cov}_c = \max\Big(p_c,\; p_{s,\,i+1},\;
-          \max_{1 \le d \le D} w_{s,\,i-d}\; h_s(d, r_i)\Big),
+          \max_{1 \le d \le D} w_{s,\,i-d}\; h_s(d, r_i),\;
+          \max_{s' = s \pm 1}\, \max_{0 \le d \le D} w_{s',\,i-d}\; h^\perp_{s' \to s}(d, i)\Big),
           \qquad w_{s,j} = p_{s,j}\,(1 - p_{s,j-1}),
 
 where h_s(d, r) is the probability that a disc of radius a + l whose nearest
 ring in the sector is i − d also covers ring i (:func:`coverage_table`), the
 second term is the ring in front of a face (a grown disc always reaches it),
+the last is a face in a neighbouring sector whose disc reaches across the
+edge (:func:`coverage_lateral_table`; a 2 m disc beside the edge of
+``three-fan``'s 5 m wide centre sector at 40 m lies partly in the side sector),
 and w is the belief that ring j is the *nearest* ring of a face: one
 obstacle's face, 1–2 m deep, takes several adjacent rings, and its body is
 measured from the first.  The maximum, not a noisy-or, since the candidate
@@ -55,6 +59,8 @@ from .grid import PolarGrid
 
 UNIFORM_POINTS = 16
 """Midpoint quadrature over the face's offset U within its ring."""
+LATERAL_POINTS = 64
+"""Midpoint quadrature over the centre's lateral offset across the neighbouring sector."""
 
 
 def body_rings(obstacle_radius_m: float, cell_length_m: float) -> int:
@@ -94,13 +100,71 @@ def coverage_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
     return body_extent_table(grid, float(obstacle_radius_m) + float(grid.cell_length_m))
 
 
-def coverage(belief: np.ndarray, table: np.ndarray) -> np.ndarray:
+def lateral_extent_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
+    """h⊥: (D + 1, n_sectors, 2, n_rings), h⊥[d, s, k, i] = P(cell (s, i) meets the disc | its
+    nearest point lies in the neighbouring sector, to starboard (k = 0, sector s − 1) or to
+    port (k = 1, sector s + 1), and its nearest ring there is i − d); 0 where there is no
+    neighbour.
+
+    A disc of radius a whose nearest point is in sector s′ has its centre on that point's
+    bearing, at an angle α from the edge shared with s uniform over [γ, γ + Δθ′] (γ the angle
+    of a gap between the two, Δθ′ the width of s′), and at range ρ = (j + U)·l + a, its
+    nearest point uniform within ring j = i − d (offset U·l).  The edge is a ray from the
+    vehicle: the centre lies e = ρ sin α from it, so the disc reaches into s when e < a, and
+    the part inside s spans the ranges of its chord on that ray, ρ cos α ± √(a² − e²)
+    (nearer and farther points of that part lie on the ray).  Ring i is met when the chord
+    overlaps [i·l, (i + 1)·l].  Only the adjacent sectors: a disc that spans a whole sector
+    is counted in it, not beyond.
+    """
+    check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
+    a = float(obstacle_radius_m)
+    length = float(grid.cell_length_m)
+    depth = body_rings(a, length)
+    n_sectors, n_rings = grid.shape
+    table = np.zeros((depth + 1, n_sectors, 2, n_rings))
+    if a == 0.0:
+        return table
+    edges = np.asarray(grid.sector_edges_rad)
+    ring = np.arange(n_rings)[:, None, None]                          # i
+    u = ((np.arange(UNIFORM_POINTS) + 0.5) / UNIFORM_POINTS)[None, None, :]
+    v = ((np.arange(LATERAL_POINTS) + 0.5) / LATERAL_POINTS)[None, :, None]
+    for s in range(n_sectors):
+        for k, other in ((0, s - 1), (1, s + 1)):
+            if not 0 <= other < n_sectors:
+                continue
+            gap = edges[s, 0] - edges[other, 1] if k == 0 else edges[other, 0] - edges[s, 1]
+            alpha = float(gap) + v * (edges[other, 1] - edges[other, 0])          # (1, M, 1)
+            for d in range(depth + 1):
+                centre = (ring - d + u) * length + a                  # (N, 1, U), ring j = i − d
+                e = centre * np.sin(alpha)
+                foot = centre * np.cos(alpha)
+                half = np.sqrt(np.clip(a * a - e * e, 0.0, None))
+                met = ((e < a) & (foot - half < (ring + 1) * length)
+                       & (foot + half > ring * length) & (ring - d >= 0))
+                table[d, s, k] = met.mean(axis=(1, 2))
+    return table
+
+
+def coverage_lateral_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndarray:
+    """The lateral table of the event the coverage predicts (a disc grown by one ring length),
+    as :func:`coverage_table` is the body table's: :func:`lateral_extent_table` for radius
+    a + l."""
+    check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
+    return lateral_extent_table(grid, float(obstacle_radius_m) + float(grid.cell_length_m))
+
+
+def coverage(belief: np.ndarray, table: np.ndarray,
+             lateral: np.ndarray | None = None) -> np.ndarray:
     """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with the body table
     ``table`` (:func:`coverage_table`, or :func:`body_extent_table` for another disc).
 
+    ``lateral`` (:func:`coverage_lateral_table`; None: not counted) adds the faces of the
+    neighbouring sectors whose discs reach across the edge.
+
     Per cell i of a sector: the largest of its own belief p_i; the belief of the ring just
     behind it, p_{i+1} (a disc whose nearest point lies in ring i + 1, grown by one ring
-    length, reaches ring i); and, for every d ≤ D, w_{i−d}·h[d, ·, i] with
+    length, reaches ring i); for every d ≤ D, w'_{i−d}·lateral[d, ·, k, i] of the
+    neighbour k; and, for every d ≤ D, w_{i−d}·h[d, ·, i] with
     w_j = p_j·(1 − p_{j−1}) the belief that ring j is the *nearest* ring of a face: the
     joint explanation of a ping puts one obstacle's face, 1–2 m deep in range, in several
     adjacent rings, and its body is measured from the first of them.
@@ -123,4 +187,13 @@ def coverage(belief: np.ndarray, table: np.ndarray) -> np.ndarray:
     for d in range(1, min(table.shape[0], n)):
         np.maximum(out[..., d:], nearest[..., :n - d] * table[d, :, d:], out=out[..., d:])
     np.maximum(out[..., :-1], belief[..., 1:], out=out[..., :-1])
+    if lateral is not None:
+        if lateral.shape[1] != belief.shape[-2] or lateral.shape[3] != n:
+            raise ValueError(f"belief of cells {belief.shape[-2:]} and a lateral table for "
+                             f"{(lateral.shape[1], lateral.shape[3])}: not the same grid")
+        for d in range(min(lateral.shape[0], n)):
+            np.maximum(out[..., 1:, d:], nearest[..., :-1, :n - d] * lateral[d, 1:, 0, d:],
+                       out=out[..., 1:, d:])
+            np.maximum(out[..., :-1, d:], nearest[..., 1:, :n - d] * lateral[d, :-1, 1, d:],
+                       out=out[..., :-1, d:])
     return out
