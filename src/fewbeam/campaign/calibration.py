@@ -2,8 +2,8 @@
 
 Each sonar's own policy (``auto``) is run on N maps of the paper's default
 scenario, and at every ping the belief after the update — its coverage
-marginal (:mod:`fewbeam.mapping.coverage`: the bodies behind believed faces
-included) — is scored against the true obstacles at the true pose.  The
+marginal (:mod:`fewbeam.mapping.coverage`: the bodies behind believed faces,
+and across sector edges, included) — is scored against the true obstacles at the true pose.  The
 belief's grid is the vehicle frame at the vehicle's true pose: wherever the
 onboard motion model has put the evidence, that is where the vehicle
 believes the water to be occupied.

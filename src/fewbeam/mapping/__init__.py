@@ -4,7 +4,8 @@
 ``measurement``  per-cell log-likelihood ratios of a ping;
 ``motion``       the transition operator that propagates belief between pings;
 ``update``       the Bayes update in log-odds;
-``coverage``     the belief's coverage marginal: obstacles' bodies behind believed faces.
+``coverage``     the belief's coverage marginal: obstacles' bodies behind believed faces and
+                 across sector edges.
 """
 
 from .grid import DEFAULT_PRIOR, PolarGrid, grid_for_sonar, sectors_from_cutoffs
