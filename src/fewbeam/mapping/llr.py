@@ -531,8 +531,7 @@ def _add_echo(extra, weights, rsnr, rgath, s, n, sign):
     n_q = weights.size
     for t in range(rsnr.shape[1]):
         for q in range(n_q):
-            k = s * n_q + q
-            extra[rgath[n, t, k]] += sign * weights[q] * rsnr[n, t, k]
+            extra[rgath[n, t, q]] += sign * weights[q] * rsnr[n, t, s * n_q + q]
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
@@ -541,14 +540,15 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
     echoes ``extra`` as part of the background, into ``lam[s, n]``.  Each cell's quadrature
     log-likelihood ratios are left in ``rwork[1]``, by ring, then sector, then point.
 
-    ``rsnr`` and ``rgath`` are (ring, tap, sector · point), so that a ring's taps are
-    contiguous.  Vectorised: each tap's x'·s'/(1 + s') (x' = x/(1 + e), s' = s/(1 + e)) in
-    one float64 pass; every ln(1 + s') in a float32 pass of its own (absolute error
+    ``rsnr`` is (ring, tap, sector · point), so that a ring's taps are contiguous;
+    ``rgath`` (ring, tap, point) where each is read, the same in every sector.
+    Vectorised: each tap's x'·s'/(1 + s') (x' = x/(1 + e), s' = s/(1 + e)) in one float64
+    pass; every ln(1 + s') in a float32 pass of its own (absolute error
     < 1e-7·max(1, ln(1 + s')), where the float64 ``log1p`` stays scalar); the log-sum-exp's
     exponentials likewise.
     """
     n_taps = rsnr.shape[1]
-    n_q = rsnr.shape[2] // lam.shape[0]
+    n_q = rgath.shape[2]
     k_lo = s_lo * n_q
     width = (s_hi - s_lo) * n_q
     n_w = n_hi - n_lo
@@ -764,7 +764,7 @@ class LLRLayout(NamedTuple):
     fused: bool                 # which layout
     joint: bool                 # explain each ping jointly (a greedy set of obstacles)
     rsnr: np.ndarray            # (N, BT, S·Q) SNR of every tap of every point, ring-major
-    rgath: np.ndarray           # (N, BT, S·Q) where each is read in the padded intensity
+    rgath: np.ndarray           # (N, BT, Q) where each is read in the padded intensity
 
 
 class LLRScratch(NamedTuple):
@@ -985,12 +985,11 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         snr = (g / np.clip(1.0 - g, 1e-300, None)).reshape(n_sectors, n_q, n_taps, n_rings)
         rsnr = np.ascontiguousarray(snr.transpose(3, 2, 0, 1)).reshape(n_rings, n_taps,
                                                                          n_sectors * n_q)
-        jg = np.empty((n_rings, n_taps, n_q), dtype=np.intp)
+        jg = np.empty((n_rings, n_taps, n_q), dtype=np.intp)     # the same in every sector
         for q in range(n_q):
             flat = model.gather[q % n_u]                             # (BT, N) b·K + k
             jg[:, :, q] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
-        rgath = np.ascontiguousarray(np.broadcast_to(
-            jg[:, :, None, :], (n_rings, n_taps, n_sectors, n_q))).reshape(rsnr.shape)
+        rgath = jg
         n_work = (2 * NEIGHBOUR_RINGS + 1) * rsnr.shape[1] * rsnr.shape[2]
     else:
         rsnr = np.zeros((1, 1, 1))
