@@ -55,12 +55,8 @@ import fewbeam.sonar
 from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
-from fewbeam.mapping.coverage import (
-    body_extent_table,
-    coverage,
-    coverage_lateral_table,
-    coverage_table,
-)
+from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_tables
+from fewbeam.mapping.measurement import BEARING_POINTS, EXPLANATIONS, RANGE_POINTS
 from fewbeam.world import Obstacles, Pose
 
 FINE_BEARINGS = 16
@@ -273,8 +269,7 @@ def sectors(sonar: str, maps: int, seed: int) -> None:
     """Reliability of the filtered belief and of the coverage per sector, 20–50 m."""
     sc = cal.scenario_of(sonar)
     grid = sc.grid
-    table = coverage_table(grid, sc.measurement.obstacle_radius_m)
-    sides = coverage_lateral_table(grid, sc.measurement.obstacle_radius_m)
+    table, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
     band = (grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0)
     bins = ((0.01, 0.1), (0.1, 0.5), (0.5, 0.9), (0.99, 1.0 + 1e-12))
     tally = np.zeros((grid.n_sectors, 3, len(bins), 3))      # (count, occupied, Σp)
@@ -511,10 +506,12 @@ def main() -> int:
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
-    parser.add_argument("--explanation", default="joint", choices=("joint", "pairwise"),
-                        help="oneping: how a ping's evidence is shared [joint]")
-    parser.add_argument("--bearings", type=int, default=4, help="oneping: bearing points [4]")
-    parser.add_argument("--ranges", type=int, default=2, help="oneping: range points [2]")
+    parser.add_argument("--explanation", default=EXPLANATIONS[0], choices=EXPLANATIONS,
+                        help=f"oneping: how a ping's evidence is shared [{EXPLANATIONS[0]}]")
+    parser.add_argument("--bearings", type=int, default=BEARING_POINTS,
+                        help=f"oneping: bearing points [{BEARING_POINTS}]")
+    parser.add_argument("--ranges", type=int, default=RANGE_POINTS,
+                        help=f"oneping: range points [{RANGE_POINTS}]")
     parser.add_argument("--point-obstacles", action="store_true",
                         help="oneping: simulate each obstacle as one point at its nearest point")
     args = parser.parse_args()

@@ -44,7 +44,7 @@ from .avoidance import (
     policy_rule,
 )
 from .jit import copy_into, helper, inline, jit
-from .mapping.coverage import coverage, coverage_lateral_table, coverage_table
+from .mapping.coverage import coverage, coverage_tables
 from .mapping.llr import LLRLayout, LLRScratch, llr_into
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
@@ -243,9 +243,8 @@ class OnboardSystem:
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
-        radius = scenario.measurement.obstacle_radius_m
-        self._bodies = coverage_table(scenario.grid, radius)
-        self._sides = coverage_lateral_table(scenario.grid, radius)
+        self._bodies, self._sides = coverage_tables(scenario.grid,
+                                                    scenario.measurement.obstacle_radius_m)
 
     def reset(self) -> None:
         """Back to the initial belief, with no command executed yet."""

@@ -14,6 +14,7 @@ from fewbeam.mapping.coverage import (
     coverage,
     coverage_lateral_table,
     coverage_table,
+    coverage_tables,
     lateral_extent_table,
 )
 from fewbeam.mapping.grid import PolarGrid
@@ -76,10 +77,14 @@ def test_body_table_is_one_at_the_face_and_reaches_no_farther_than_the_diameter(
     assert body_extent_table(fan_grid, 0.0).shape == (1,) + fan_grid.shape
 
 
+def _random_beliefs(grid, seed):
+    """Four beliefs of ``grid``, mostly near 0 with a few believed cells."""
+    return np.random.default_rng(seed).uniform(0.0, 1.0, (4,) + grid.shape) ** 8
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_coverage_is_a_probability_never_below_the_belief(fan_grid, seed):
-    rng = np.random.default_rng(seed)
-    belief = rng.uniform(0.0, 1.0, (4,) + fan_grid.shape) ** 8
+    belief = _random_beliefs(fan_grid, seed)
     table = body_extent_table(fan_grid, RADIUS_M)
     cov = coverage(belief, table)
     assert cov.shape == belief.shape
@@ -113,9 +118,13 @@ def test_a_run_of_believed_rings_is_one_face_measured_from_its_first_ring():
     assert np.all(cov[0, 15:] < 2e-3)                           # not from ring 12 (w = p·0.001)
 
 
-def test_the_coverage_table_is_the_grown_disc(fan_grid):
-    np.testing.assert_array_equal(coverage_table(fan_grid, RADIUS_M),
-                                  body_extent_table(fan_grid, RADIUS_M + fan_grid.cell_length_m))
+def test_the_coverage_tables_are_the_grown_disc(fan_grid):
+    grown = RADIUS_M + fan_grid.cell_length_m
+    body, lateral = coverage_tables(fan_grid, RADIUS_M)
+    np.testing.assert_array_equal(coverage_table(fan_grid, RADIUS_M), body)
+    np.testing.assert_array_equal(body, body_extent_table(fan_grid, grown))
+    np.testing.assert_array_equal(coverage_lateral_table(fan_grid, RADIUS_M), lateral)
+    np.testing.assert_array_equal(lateral, lateral_extent_table(fan_grid, grown))
 
 
 def test_wrong_grid_is_refused(fan_grid):
@@ -168,10 +177,8 @@ def test_lateral_table_has_no_neighbour_beyond_the_fan_and_no_reach_without_a_ra
 
 @pytest.mark.parametrize("seed", range(3))
 def test_lateral_coverage_only_adds_and_stays_a_probability(fan_grid, seed):
-    rng = np.random.default_rng(seed)
-    belief = rng.uniform(0.0, 1.0, (4,) + fan_grid.shape) ** 8
-    body = coverage_table(fan_grid, RADIUS_M)
-    lateral = coverage_lateral_table(fan_grid, RADIUS_M)
+    belief = _random_beliefs(fan_grid, seed)
+    body, lateral = coverage_tables(fan_grid, RADIUS_M)
     with_sides = coverage(belief, body, lateral)
     assert np.all(with_sides >= coverage(belief, body)) and np.all(with_sides <= 1.0)
 
@@ -180,8 +187,7 @@ def test_a_centre_face_covers_the_side_cells_beside_it(fan_grid):
     belief = np.full(fan_grid.shape, 1e-6)
     ring = int(40.0 / fan_grid.cell_length_m)
     belief[1, ring] = 0.99                                      # a face in the centre sector
-    body = coverage_table(fan_grid, RADIUS_M)
-    lateral = coverage_lateral_table(fan_grid, RADIUS_M)
+    body, lateral = coverage_tables(fan_grid, RADIUS_M)
     cov = coverage(belief, body, lateral)
     for side, k in ((0, 1), (2, 0)):
         np.testing.assert_allclose(cov[side, ring:ring + 5],

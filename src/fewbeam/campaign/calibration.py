@@ -49,7 +49,7 @@ from tqdm import tqdm  # noqa: E402
 
 from .._config import ConfigError, check_output_directory  # noqa: E402
 from ..episode import Outcome, run_episode, warm_up  # noqa: E402
-from ..mapping.coverage import coverage, coverage_lateral_table, coverage_table  # noqa: E402
+from ..mapping.coverage import coverage, coverage_tables  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
 from ..sonar import PRESETS, load_sonar  # noqa: E402
 from .runner import die_with_parent, duration, streams  # noqa: E402
@@ -280,8 +280,7 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
     sc = scenario_of(spec)
     policy = sc.policy("auto")
     tally = Tally.empty(sc.grid)
-    bodies = coverage_table(sc.grid, sc.measurement.obstacle_radius_m)
-    sides = coverage_lateral_table(sc.grid, sc.measurement.obstacle_radius_m)
+    bodies, sides = coverage_tables(sc.grid, sc.measurement.obstacle_radius_m)
     for map_id in map_ids:
         map_rng, sensor, motion = streams(seed, STREAMS_EXPERIMENT, map_id)
         obstacles = sc.obstacles(map_rng)

@@ -153,6 +153,13 @@ def coverage_lateral_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndar
     return lateral_extent_table(grid, float(obstacle_radius_m) + float(grid.cell_length_m))
 
 
+def coverage_tables(grid: PolarGrid, obstacle_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`coverage_table`, :func:`coverage_lateral_table`): the two tables
+    :func:`coverage` takes, for the event ``fewbeam calibrate`` scores."""
+    return (coverage_table(grid, obstacle_radius_m),
+            coverage_lateral_table(grid, obstacle_radius_m))
+
+
 def coverage(belief: np.ndarray, table: np.ndarray,
              lateral: np.ndarray | None = None) -> np.ndarray:
     """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with the body table
