@@ -29,7 +29,8 @@ from .avoidance import (
     level_yaw_rate,
 )
 from .mapping import DEFAULT_PRIOR, MeasurementModel, grid_for_sonar
-from .mapping.motion import MotionTables, TransitionOperator, sector_rotation, translation_operator
+from .mapping.motion import (MotionTables, TransitionOperator, sector_rotation,
+                             translation_operator, width_ratio)
 from .sonar import Sonar, preset, simulator
 from .vehicle import VehicleConfig
 from .world import Environment, Obstacles, WorldConfig, generate_obstacles
@@ -124,7 +125,9 @@ class Scenario:
                                        self.level_yaw_rate(level),
                                        self.vehicle.assumed_yaw_rate_std_rad_s)
             op = TransitionOperator.from_factors(rotation, self.translation, self.grid.prior,
-                                                 self.grid.shape)
+                                                 self.grid.shape, ratio=width_ratio(
+                                                     self.grid,
+                                                     self.measurement.obstacle_radius_m))
             self._operators[level] = op
         return op
 

@@ -24,6 +24,7 @@ from fewbeam.mapping.motion import (
     transition_operator,
     translation_bands,
     translation_operator,
+    width_ratio,
 )
 
 THREE_SECTORS = np.radians([[-25.0, -5.0], [-5.0, 5.0], [5.0, 25.0]])
@@ -285,7 +286,8 @@ def test_factored_operator_is_the_product(grid, surge):
     motion = MotionDistribution(surge, 0.1, 0.12, 0.01)
     op = transition_operator(grid, 0.5, motion)
     rotation = sector_rotation(grid, 0.5, 0.12, 0.01)
-    np.testing.assert_array_equal(op.factors[0], rotation)
+    np.testing.assert_array_equal(op.factors[0],
+                                  np.repeat(rotation[:, :, None], grid.n_rings, axis=2))
     product = sparse.kron(sparse.csr_matrix(rotation), sparse.identity(grid.n_rings)) @ (
         translation_operator(grid, 0.5, surge, 0.1))
     np.testing.assert_allclose(op.matrix.toarray(), product.toarray(), rtol=0, atol=1e-15)
@@ -304,3 +306,60 @@ def test_translation_bands_sum_duplicate_entries():
     bands = translation_bands(doubled, COARSE.shape)
     np.testing.assert_allclose(bands[0], translation_bands(translation, COARSE.shape)[0],
                                rtol=1e-15, atol=1e-17)
+
+
+# -- transfers into narrower sectors (width_ratio) ------------------------------------
+
+
+def test_width_ratio_is_the_grown_width_ratio_into_narrower_sectors():
+    """ρ[j′, j, i] = min(1, (w_j′ R + 2a)/(w_j R + 2a)), R the ring's mid-range."""
+    grid = PolarGrid(np.radians([[-30.0, -5.0], [-5.0, 5.0], [5.0, 30.0]]), 1.0, 60)
+    ratio = width_ratio(grid, 2.0)
+    assert ratio.shape == (3, 3, 60)
+    r = 40.5                                         # ring 40
+    side, centre = math.radians(25.0) * r + 4.0, math.radians(10.0) * r + 4.0
+    assert ratio[1, 0, 40] == pytest.approx(centre / side, rel=1e-12)
+    assert ratio[1, 2, 40] == pytest.approx(centre / side, rel=1e-12)
+    assert ratio[0, 1, 40] == 1.0 and ratio[1, 1, 40] == 1.0 and ratio[0, 2, 40] == 1.0
+    assert np.all((ratio > 0.0) & (ratio <= 1.0))
+    # nearer, the obstacle's size dominates the cell's width: the ratio goes to 1
+    assert ratio[1, 0, 0] > ratio[1, 0, 10] > ratio[1, 0, 59] > math.radians(10) / math.radians(25)
+    # a point obstacle: the ratio of the widths; no radius: the paper's area-weighted model
+    np.testing.assert_allclose(width_ratio(grid, 0.0)[1, 0], 10.0 / 25.0, rtol=1e-12)
+    np.testing.assert_array_equal(width_ratio(grid, None), np.ones((3, 3, 60)))
+
+
+def test_width_aware_operator_keeps_the_prior_and_scales_only_narrowing_transfers():
+    grid = PolarGrid(np.radians([[-30.0, -5.0], [-5.0, 5.0], [5.0, 30.0]]), 1.0, 60, prior=0.02)
+    motion = MotionDistribution(2.57, 0.1, 0.15, 0.02)
+    plain = TransitionOperator.build(grid, 0.5, motion)
+    aware = TransitionOperator.build(grid, 0.5, motion, obstacle_radius_m=2.0)
+    ratio = width_ratio(grid, 2.0)
+    n = grid.n_rings
+    m_plain, m_aware = plain.matrix.toarray(), aware.matrix.toarray()
+    # the prior everywhere stays the prior: what a transfer loses, the entering prior makes up
+    np.testing.assert_allclose(aware.predict(np.full(grid.shape, 0.02)), 0.02, rtol=0,
+                               atol=1e-14)
+    assert np.all((aware.entering >= plain.entering - 1e-15) & (aware.entering <= 1.0))
+    # into the centre from a side sector: scaled (twice where translation and rotation both
+    # cross, once where rotation alone does); within a sector and outwards: unchanged
+    for new in range(3):
+        for old in range(3):
+            block_p = m_plain[new * n:(new + 1) * n, old * n:(old + 1) * n]
+            block_a = m_aware[new * n:(new + 1) * n, old * n:(old + 1) * n]
+            if ratio[new, old].min() == 1.0 and new != 1:
+                np.testing.assert_allclose(block_a[block_p > 1e-9] / block_p[block_p > 1e-9],
+                                           1.0, rtol=1e-9)
+            assert np.all(block_a <= block_p + 1e-15)
+    side_to_centre = m_aware[n:2 * n, :n].sum(axis=1) / np.maximum(m_plain[n:2 * n, :n].sum(axis=1),
+                                                                   1e-300)
+    rows = m_plain[n:2 * n, :n].sum(axis=1) > 1e-6
+    np.testing.assert_allclose(side_to_centre[rows], ratio[1, 0][rows], rtol=1e-6)
+    # a side cell certain of an obstacle gives the centre cell it turns into no more than
+    # the grown-width share
+    belief = np.full(grid.shape, 0.02)
+    belief[0, 30:40] = 1.0 - 1e-9
+    turned = TransitionOperator.build(grid, 1.0, MotionDistribution(0.0, 0.0, -math.radians(10)),
+                                      obstacle_radius_m=2.0).predict(belief)
+    assert turned[1, 35] == pytest.approx(ratio[1, 0, 35] * 1.0 + (1 - ratio[1, 0, 35]) * 0.02,
+                                          rel=1e-9)

@@ -9,7 +9,7 @@ from fewbeam.mapping.motion import factored_predict_into
 
 
 def _reference(bands, dst, src, offset, rotation, belief, prior_entering):
-    """out = kron(R, I)·T·belief + prior·entering, T from the bands, in plain loops."""
+    """out = R·T·belief + prior·entering, R per ring, T from the bands, in plain loops."""
     n_pairs, width, n = bands.shape
     moved = np.zeros_like(belief)
     for p in range(n_pairs):
@@ -18,7 +18,7 @@ def _reference(bands, dst, src, offset, rotation, belief, prior_entering):
                 j = i + offset[p] + w
                 if 0 <= j < n:
                     moved[dst[p], i] += bands[p, w, i] * belief[src[p], j]
-    return rotation @ moved + prior_entering
+    return np.einsum("dsi,si->di", rotation, moved) + prior_entering
 
 
 @pytest.mark.parametrize("width", [1, 2, 3, 4, 5, 7, 8, 9])
@@ -32,7 +32,7 @@ def test_factored_predict_matches_reference(width, n_sectors):
     # offsets from far behind to beyond the grid, so that every edge case occurs
     offset = rng.choice([-n - 2, -7, -3, -1, 0, 1, 2, 5, n - 3, n + 1], size=len(pairs))
     bands = rng.random((len(pairs), width, n))
-    rotation = rng.random((n_sectors, n_sectors))
+    rotation = rng.random((n_sectors, n_sectors, n))
     belief = rng.random((n_sectors, n))
     prior_entering = rng.random((n_sectors, n))
     scratch = np.empty_like(belief)

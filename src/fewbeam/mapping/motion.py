@@ -48,6 +48,7 @@ __all__ = [
     "rotation_operator",
     "transition_operator",
     "translation_operator",
+    "width_ratio",
 ]
 
 MAX_SURGE_M_S = 50.0
@@ -426,6 +427,32 @@ def sector_rotation(grid: PolarGrid, interval_s: float, yaw_rate_rad_s: float,
     return np.asarray(_sector_rotation(grid.sector_edges_rad, w * tau, sw * tau), dtype=float)
 
 
+def width_ratio(grid: PolarGrid, obstacle_radius_m: float | None) -> np.ndarray:
+    """(n_sectors, n_sectors, n_rings) ρ[j′, j, i]: the share of sector j's belief that a
+    cell of sector j′ in ring i keeps, where belief moves from j into j′.
+
+    A cell's belief is the probability that some obstacle's disc of radius a meets it.
+    Given that one meets old cell c (width w at range R), its centre is anywhere across
+    the cell's grown width w·R + 2a; a narrower cell c′ ⊂ c (width w′) meets it with
+    probability (w′R + 2a)/(wR + 2a), and is met otherwise only at the prior's rate. So
+
+    .. math::  ρ[j′, j, i] = \\min\\Big(1, \\frac{w_{j′} R_i + 2a}{w_j R_i + 2a}\\Big),
+               \\qquad R_i = (i + ½)\\,l_c
+
+    scales the area-weighted transfer from j to j′; the rest of it takes the prior
+    (docs/model.md §5, *unequal sectors*). From a narrower or equal sector ρ = 1: the
+    area-weighted transfer. ``obstacle_radius_m=None`` gives ρ = 1 everywhere (the
+    paper's model).
+    """
+    n_sectors, n_rings = grid.shape
+    if obstacle_radius_m is None:
+        return np.ones((n_sectors, n_sectors, n_rings))
+    a = float(check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 1e3, unit=" m"))
+    r = (np.arange(n_rings) + 0.5) * grid.cell_length_m
+    grown = grid.sector_widths_rad[:, None] * r[None, :] + 2.0 * a
+    return np.minimum(1.0, grown[:, None, :] / grown[None, :, :])
+
+
 def translation_bands(translation: sparse.spmatrix, shape: tuple[int, int]) -> tuple:
     """The translation operator as dense diagonals per (new sector, old sector) pair.
 
@@ -457,10 +484,12 @@ def translation_bands(translation: sparse.spmatrix, shape: tuple[int, int]) -> t
 @jit
 def factored_predict_into(out, bands, dst, src, offset, rotation, belief, prior_entering,
                           scratch):
-    """out = kron(R, I)·(T·belief) + prior·entering, T as bands (motion.translation_bands).
+    """out = R·(T·belief) + prior·entering, T as bands (motion.translation_bands).
 
-    ``belief``, ``prior_entering``, ``scratch`` and ``out`` are (n_sectors,
-    n_rings); ``out`` and ``scratch`` must not be ``belief``.
+    ``rotation`` is (n_sectors, n_sectors, n_rings): R[(j′, i), (j, i)] =
+    ``rotation[j′, j, i]``, a sector-to-sector weight per ring.  ``belief``,
+    ``prior_entering``, ``scratch`` and ``out`` are (n_sectors, n_rings); ``out`` and
+    ``scratch`` must not be ``belief``.
     """
     n_pairs, width, n = bands.shape
     n_sectors = rotation.shape[0]
@@ -505,20 +534,20 @@ def factored_predict_into(out, bands, dst, src, offset, rotation, belief, prior_
             m0, m1 = scratch[s], scratch[s + 1]
             if s == 0:
                 for i in range(n):
-                    row[i] = base[i] + r0 * m0[i] + r1 * m1[i]
+                    row[i] = base[i] + r0[i] * m0[i] + r1[i] * m1[i]
             else:
                 for i in range(n):
-                    row[i] += r0 * m0[i] + r1 * m1[i]
+                    row[i] += r0[i] * m0[i] + r1[i] * m1[i]
             s += 2
         if s < n_sectors:
             r0 = r[s]
             m0 = scratch[s]
             if s == 0:
                 for i in range(n):
-                    row[i] = base[i] + r0 * m0[i]
+                    row[i] = base[i] + r0[i] * m0[i]
             else:
                 for i in range(n):
-                    row[i] += r0 * m0[i]
+                    row[i] += r0[i] * m0[i]
 
 
 class MotionTables(NamedTuple):
@@ -532,7 +561,7 @@ class MotionTables(NamedTuple):
     dst: np.ndarray             # (pairs,) new sector of each band
     src: np.ndarray             # (pairs,) old sector of each band
     offset: np.ndarray          # (pairs,) ring offset of each band's first diagonal
-    rotation: np.ndarray        # (levels, n_sectors, n_sectors)
+    rotation: np.ndarray        # (levels, n_sectors, n_sectors, n_rings)
     prior_entering: np.ndarray  # (levels, n_sectors, n_rings)
 
 
@@ -555,16 +584,17 @@ class TransitionOperator:
     Attributes
     ----------
     matrix : csr_matrix (n_cells, n_cells), M = R · T (translation first, then
-        rotation) over the C-order flattened (n_sectors, n_rings) belief.
+        rotation; both scaled by :func:`width_ratio` where the operator was built with an
+        obstacle radius) over the C-order flattened (n_sectors, n_rings) belief.
         Shared by every user of a cached operator, so its arrays are read-only.
     entering : array (n_cells,), e = 1 − row sums of M, in [0, 1]: the
         fraction of each new cell that came from no old cell.
     prior : occupancy probability given to entering area (the grid's prior).
     shape : (n_sectors, n_rings) of the belief.
-    factors : (rotation block (n_sectors, n_sectors), translation matrix) with
-        M = kron(rotation, I)·T; the compiled predict applies the banded
-        translation and the per-sector rotation separately (the same map, ~3
-        times fewer operations than the product's CSR).
+    factors : (rotation (n_sectors, n_sectors, n_rings), translation matrix) with
+        M[(j′, i), ·] = Σ_j rotation[j′, j, i]·T[(j, i), ·]; the compiled predict applies
+        the banded translation and the per-ring sector rotation separately (the same
+        map, ~3 times fewer operations than the product's CSR).
     bands : the translation as :func:`translation_bands` (bands, dst, src, offset).
     prior_entering : (n_sectors, n_rings) prior · entering, read-only.
     """
@@ -593,11 +623,32 @@ class TransitionOperator:
 
     @classmethod
     def from_factors(cls, rotation_block: np.ndarray, translation: sparse.spmatrix,
-                     prior: float, shape: tuple[int, int]) -> TransitionOperator:
-        """M = kron(rotation_block, I)·T, with entering = 1 − row sums (checked ≤ 1)."""
-        rotation = sparse.kron(sparse.csr_matrix(rotation_block), sparse.identity(shape[1]),
-                               format="csr")
-        matrix = (rotation @ translation).tocsr()
+                     prior: float, shape: tuple[int, int], *,
+                     ratio: np.ndarray | None = None) -> TransitionOperator:
+        """M = R·T with R = kron(rotation_block, I), entering = 1 − row sums (checked ≤ 1).
+
+        With ``ratio`` (n_sectors, n_sectors, n_rings) from :func:`width_ratio`, every
+        weight of R and of T that moves belief from sector j into a cell of sector j′ in
+        ring i is scaled by ``ratio[j′, j, i]``, and the entering prior makes up the rest.
+        """
+        n_sectors, n_rings = shape
+        rotation = np.asarray(rotation_block, dtype=float)[:, :, None] * np.ones(n_rings)
+        if ratio is not None:
+            ratio = np.asarray(ratio, dtype=float)
+            if ratio.shape != (n_sectors, n_sectors, n_rings):
+                raise ValueError(f"ratio has shape {ratio.shape}, expected "
+                                 f"{(n_sectors, n_sectors, n_rings)}")
+            rotation = rotation * ratio
+            coo = sparse.coo_matrix(translation)
+            dst, ring = np.divmod(coo.row, n_rings)
+            scale = ratio[dst, coo.col // n_rings, ring]
+            translation = sparse.csr_matrix((coo.data * scale, (coo.row, coo.col)),
+                                            shape=coo.shape)
+        new, old, ring = np.nonzero(rotation)
+        ring_rotation = sparse.csr_matrix(
+            (rotation[new, old, ring], (new * n_rings + ring, old * n_rings + ring)),
+            shape=(n_sectors * n_rings, n_sectors * n_rings))
+        matrix = (ring_rotation @ translation).tocsr()
         matrix.sum_duplicates()
         matrix.sort_indices()
         row_sums = np.asarray(matrix.sum(axis=1)).ravel()
@@ -605,17 +656,19 @@ class TransitionOperator:
             raise RuntimeError(f"transition rows sum to up to {row_sums.max():.17g} > 1: "
                                "overlap areas are inconsistent")
         entering = np.clip(1.0 - row_sums, 0.0, 1.0)
-        return cls(matrix, entering, prior, shape, (rotation_block, translation))
+        return cls(matrix, entering, prior, shape, (rotation, translation))
 
     @classmethod
-    def build(cls, grid: PolarGrid, interval_s: float,
-              motion: MotionDistribution) -> TransitionOperator:
-        """The operator for one grid, ping interval τ (s) and motion distribution."""
+    def build(cls, grid: PolarGrid, interval_s: float, motion: MotionDistribution,
+              obstacle_radius_m: float | None = None) -> TransitionOperator:
+        """The operator for one grid, ping interval τ (s) and motion distribution; with
+        ``obstacle_radius_m``, transfers into narrower sectors scaled by :func:`width_ratio`."""
         translation = translation_operator(grid, interval_s, motion.surge_m_s,
                                            motion.surge_std_m_s)
         rotation = sector_rotation(grid, interval_s, motion.yaw_rate_rad_s,
                                    motion.yaw_rate_std_rad_s)
-        return cls.from_factors(rotation, translation, grid.prior, grid.shape)
+        ratio = None if obstacle_radius_m is None else width_ratio(grid, obstacle_radius_m)
+        return cls.from_factors(rotation, translation, grid.prior, grid.shape, ratio=ratio)
 
     def predict(self, belief: np.ndarray) -> np.ndarray:
         """Belief at the next ping, same (n_sectors, n_rings) shape (paper eq. 2)."""
@@ -634,8 +687,8 @@ class TransitionOperator:
 
 
 @functools.lru_cache(maxsize=64)
-def transition_operator(grid: PolarGrid, interval_s: float,
-                        motion: MotionDistribution) -> TransitionOperator:
+def transition_operator(grid: PolarGrid, interval_s: float, motion: MotionDistribution,
+                        obstacle_radius_m: float | None = None) -> TransitionOperator:
     """Cached :meth:`TransitionOperator.build`: one operator per (grid, τ, motion).
 
     Grids hash by identity, so the cache hits only for the same grid object.
@@ -648,4 +701,4 @@ def transition_operator(grid: PolarGrid, interval_s: float,
     >>> bool(np.allclose(op.predict(grid.initial_belief()), grid.prior, rtol=0, atol=1e-12))
     True
     """
-    return TransitionOperator.build(grid, float(interval_s), motion)
+    return TransitionOperator.build(grid, float(interval_s), motion, obstacle_radius_m)
