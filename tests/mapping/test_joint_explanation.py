@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fewbeam.mapping.llr import NEIGHBOUR_RINGS
+from fewbeam.mapping.llr import NEIGHBOUR_RINGS, llr_into
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Pose
@@ -139,3 +139,28 @@ def test_a_variant_keeps_every_other_option(scenario):
     np.testing.assert_array_equal(other.g, mm.g)
     np.testing.assert_array_equal(other.log_body, mm.log_body)
     assert mm.variant(bearing_points=8).quadrature_shape[1] == 8
+
+
+def test_a_believed_body_adds_no_echo(scenario):
+    """The cells behind a loud face that the map believes occupied join the explanation as
+    the face's body, not as echoes of their own: the echo a chosen cell adds is its face's
+    times the face's share of its presence (before, each added a full point echo, SNR ~10⁴,
+    that no bin held)."""
+    mm = scenario.measurement
+    background = 1.0 / mm.inv_background
+    ring = 100
+    intensity = background * (1.0 + 1e4 * point_echo(mm, 0, ring))
+    behind = range(ring + NEIGHBOUR_RINGS + 1, ring + mm.n_front)
+    believed = scenario.grid.initial_belief().copy()
+    believed[0, behind.start:behind.stop] = 1.0 - 1e-6
+    layout, scratch = mm.layout()
+    scratch.jpick[:] = -1
+    llr = np.empty(scenario.grid.shape)
+    llr_into(llr, intensity, believed, layout, scratch)
+    picks = {(int(s), int(n)): scratch.jw[k].sum() for k, (s, n) in enumerate(scratch.jpick.T)
+             if s >= 0}
+    assert picks[0, ring] == pytest.approx(1.0, abs=1e-6)         # the face: its whole echo
+    for n in behind:                                                # the body: chosen, silent
+        assert picks[0, n] < 0.01                                   # (a full echo: 1)
+        assert llr[0, n] > -3.5                                     # at most ln η against
+    np.testing.assert_allclose(llr, mm.llr_reference(intensity, believed), rtol=1e-4, atol=1e-3)

@@ -702,8 +702,12 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
         for q in range(n_q):
             w[n_picks, q] = math.exp(max(vals[q] - top, -80.0))
             tot += w[n_picks, q]
+        # present as a face (its echo) or as the body behind a nearer face (no echo of its
+        # own): the echo it adds is the face's, times the face's share of its presence
+        a = log_face[bs, bn] + lam[bs, bn]
+        face = math.exp(a - _log_add(a, body[bs, bn]))
         for q in range(n_q):
-            w[n_picks, q] /= tot
+            w[n_picks, q] *= face / tot
         _add_echo(extra, w[n_picks], rsnr, rgath, bs, bn, 1.0)
         gain[bs, bn] = -1e300               # chosen: never again
         pick[0, n_picks] = bs

@@ -399,7 +399,9 @@ class MeasurementModel:
                 break
             q_ell = cell_ell(*c, extra)
             w = np.exp(np.maximum(q_ell - q_ell.max(), -80.0))
-            w /= w.sum()
+            # the face's share of its presence: a body behind a nearer face adds no echo
+            face = self.log_face[c] + logsumexp(q_ell) - log_q
+            w *= np.exp(face - np.logaddexp(face, body[c])) / w.sum()
             echo = w[:, None] * snr[c[0], :, :, c[1]]                    # (Q, BT)
             np.add.at(extra, gather[:, :, c[1]], echo)
             chosen[c] = True
