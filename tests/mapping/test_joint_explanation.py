@@ -6,7 +6,8 @@ against its NumPy oracle.
 * one point echo in a side sector of ``three-fan``: the centre cells of its range get no
   positive evidence (the pairwise approximation floors their evidence at zero: it cannot
   refute them);
-* where no echo is heard, both explanations agree.
+* where no echo is heard, both explanations agree;
+* believed cells behind a loud face join the explanation as its body and add no echo.
 """
 
 from __future__ import annotations
