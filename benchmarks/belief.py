@@ -25,6 +25,15 @@
                   operator, against a Monte Carlo of points uniform in that cell moved by the
                   same motion distribution without re-spreading them over their cell at
                   every ping (the largest belief of one cell, per sector and ping);
+``ghosts``        the centre sector's false confident cells (belief ≥ 0.99, no grown disc
+                  meets them) in a band (``--band LO HI``): how many have an obstacle's face
+                  within 2.5 m of their range on both sides of the centre, against the
+                  occupied confident cells, and how many come in a full-rate turn; then, for
+                  up to ``--cases`` of them, sets of discs scored with the vehicle's own
+                  disc echo (estimated sea, assumed radius and TS; no fading): the true
+                  discs in view against the best alternative with one centre disc in place
+                  of the obstacles at that range (or of one of them), and, as a first
+                  greedy pick, the best centre disc against the better true side disc;
 ``oneping``       per sector at 20–50 m, the reliability of the posterior after one ping
                   from the prior and of the filtered belief, with either explanation
                   (``--explanation joint|pairwise``), any quadrature (``--bearings``,
@@ -497,12 +506,96 @@ def oneping(sonar: str, maps: int, seed: int, *, explanation: str, bearings: int
             print(f"    sector {s}: " + "   ".join(cells))
 
 
+GHOST_NEAR_M = 2.5
+"""`ghosts`: an obstacle's face this close to a cell's range counts as at that range."""
+
+FULL_TURN = 0.07
+"""`ghosts`: a heading change per ping above this (rad) is a full-rate turn (0.075 at
+0.15 rad/s and 0.5 s)."""
+
+
+def _disc_set_ell(sc, pose, x, ranges_m, bearings_rad) -> float:
+    """ℓ of a set of discs of the assumed radius and TS (centres at vehicle-frame range and
+    bearing), the vehicle's own disc echo as the hypothesis, at normalised intensities x."""
+    est = sc.measurement.estimate
+    radius, ts = sc.measurement.obstacle_radius_m, sc.measurement.target_strength_db
+    ranges_m, bearings_rad = np.asarray(ranges_m, float), np.asarray(bearings_rad, float)
+    discs = Obstacles(pose.x_m + ranges_m * np.cos(pose.heading_rad + bearings_rad),
+                      pose.y_m + ranges_m * np.sin(pose.heading_rad + bearings_rad),
+                      radius, ts)
+    snr = est.ping(pose, discs, np.random.default_rng(0)).echo_intensity / np.asarray(
+        est.background)
+    return float(np.sum(snr / (1.0 + snr) * x - np.log1p(snr)))
+
+
+def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
+           cases: int) -> None:
+    """The centre's false confident cells: two-sided, in turns, and what discs would say."""
+    lo, hi = band
+    counts = {"false": [0, 0, 0], "occupied": [0, 0, 0]}    # both sides, full turn, all
+    margins, first = [], []
+    for sc, obstacles, history, beliefs, rho, phi, dist in _episodes(sonar, maps, seed):
+        grid = sc.grid
+        centre = grid.n_sectors // 2
+        e_lo, e_hi = grid.sector_edges_rad[centre]
+        r = grid.ring_centres_m
+        in_band = (r >= lo) & (r < hi)
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        turn = np.abs(np.diff(poses[:, 2], prepend=poses[0, 2])) > FULL_TURN
+        face = rho - obstacles.radius_m[None, :]
+        last = -10
+        for p, n in zip(*np.nonzero((beliefs[:, centre] >= 0.99) & in_band[None, :])):
+            kind = "occupied" if dist[p, :, centre, n].min() <= grid.cell_length_m else "false"
+            near = np.abs(face[p] - r[n]) < GHOST_NEAR_M
+            sides = near & ~((phi[p] > e_lo) & (phi[p] < e_hi))
+            both = bool(np.any(sides & (phi[p] <= e_lo)) and np.any(sides & (phi[p] >= e_hi)))
+            counts[kind][0] += both
+            counts[kind][1] += bool(turn[p])
+            counts[kind][2] += 1
+            if kind == "occupied" or len(margins) >= cases or p - last < 3 or not sides.any():
+                continue
+            last = p                       # one case per few pings: cases from many encounters
+            pose = Pose(*poses[p])
+            x = history["ping"][p].intensity * sc.measurement.inv_background
+            view = np.nonzero(rho[p] < sc.world.design_range_m * 1.6)[0]
+            truth = _disc_set_ell(sc, pose, x, rho[p, view], phi[p, view])
+            at_range = [k for k in view if sides[k]]
+            grid_r = np.arange(r[n] - 0.5, r[n] + 2.0 * sc.measurement.obstacle_radius_m + 0.01,
+                               0.5)
+            grid_a = np.linspace(e_lo, e_hi, 9)
+
+            def best_with_centre(keep):
+                return max(_disc_set_ell(sc, pose, x, np.r_[rho[p, keep], rr],
+                                         np.r_[phi[p, keep], aa])
+                           for rr in grid_r for aa in grid_a)
+
+            alternatives = [best_with_centre([k for k in view if k not in drop])
+                            for drop in [at_range] + [[k] for k in at_range]]
+            margins.append(truth - max(alternatives))
+            rest = [k for k in view if k not in at_range]
+            side_alone = max(_disc_set_ell(sc, pose, x, np.r_[rho[p, rest], rho[p, k]],
+                                           np.r_[phi[p, rest], phi[p, k]]) for k in at_range)
+            first.append(side_alone - best_with_centre(rest))
+    print(f"{sonar}, centre sector, {lo:g}–{hi:g} m, {maps} maps of seed {seed}: confident "
+          "cell-pings (belief ≥ 0.99)")
+    for kind, (both, turning, total) in counts.items():
+        print(f"  {kind:8s} {total:6d}: a face within {GHOST_NEAR_M} m of the range on both "
+              f"sides {both} ({both / max(total, 1):.0%}); in a full-rate turn {turning} "
+              f"({turning / max(total, 1):.0%})")
+    if margins:
+        m, f = np.array(margins), np.array(first)
+        print(f"  discs, {len(m)} false cell-pings: the true discs beat the best centre-disc "
+              f"alternative in {np.sum(m > 0)} (median {np.median(m):+.1f} nats, smallest "
+              f"{m.min():+.1f}); as a first pick the better true side disc beats the best "
+              f"centre disc in {np.sum(f > 0)} (median {np.median(f):+.1f} nats)")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
-                                         "localise", "retention", "oneping"))
+                                         "localise", "retention", "oneping", "ghosts"))
     parser.add_argument("--sonar", default="three-fan",
-                        help="behind-faces, sectors, retention: a preset [three-fan]")
+                        help="behind-faces, sectors, retention, ghosts: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
@@ -514,8 +607,14 @@ def main() -> int:
                         help=f"oneping: range points [{RANGE_POINTS}]")
     parser.add_argument("--point-obstacles", action="store_true",
                         help="oneping: simulate each obstacle as one point at its nearest point")
+    parser.add_argument("--band", type=float, nargs=2, default=(10.0, 20.0),
+                        metavar=("LO", "HI"), help="ghosts: range band, m [10 20]")
+    parser.add_argument("--cases", type=int, default=12,
+                        help="ghosts: false cell-pings scored with discs [12]")
     args = parser.parse_args()
-    if args.what == "oneping":
+    if args.what == "ghosts":
+        ghosts(args.sonar, args.maps, args.seed, band=tuple(args.band), cases=args.cases)
+    elif args.what == "oneping":
         oneping(args.sonar, args.maps, args.seed, explanation=args.explanation,
                 bearings=args.bearings, ranges=args.ranges,
                 point_obstacles=args.point_obstacles)
