@@ -528,6 +528,12 @@ def _disc_set_ell(sc, pose, x, ranges_m, bearings_rad) -> float:
     return float(np.sum(snr / (1.0 + snr) * x - np.log1p(snr)))
 
 
+def _best_with_centre(sc, pose, x, ranges_m, bearings_rad, grid_r, grid_a) -> float:
+    """The best ℓ of the discs given plus one centre disc, its centre on the grid given."""
+    return max(_disc_set_ell(sc, pose, x, np.r_[ranges_m, rr], np.r_[bearings_rad, aa])
+               for rr in grid_r for aa in grid_a)
+
+
 def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
            cases: int) -> None:
     """The centre's false confident cells: two-sided, in turns, and what discs would say."""
@@ -544,7 +550,8 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
         turn = np.abs(np.diff(poses[:, 2], prepend=poses[0, 2])) > FULL_TURN
         face = rho - obstacles.radius_m[None, :]
         last = -10
-        for p, n in zip(*np.nonzero((beliefs[:, centre] >= 0.99) & in_band[None, :])):
+        for p, n in zip(*np.nonzero((beliefs[:, centre] >= 0.99) & in_band[None, :]),
+                        strict=True):
             kind = "occupied" if dist[p, :, centre, n].min() <= grid.cell_length_m else "false"
             near = np.abs(face[p] - r[n]) < GHOST_NEAR_M
             sides = near & ~((phi[p] > e_lo) & (phi[p] < e_hi))
@@ -564,18 +571,17 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
                                0.5)
             grid_a = np.linspace(e_lo, e_hi, 9)
 
-            def best_with_centre(keep):
-                return max(_disc_set_ell(sc, pose, x, np.r_[rho[p, keep], rr],
-                                         np.r_[phi[p, keep], aa])
-                           for rr in grid_r for aa in grid_a)
-
-            alternatives = [best_with_centre([k for k in view if k not in drop])
-                            for drop in [at_range] + [[k] for k in at_range]]
+            ranges, bearings = rho[p], phi[p]
+            alternatives = [_best_with_centre(sc, pose, x, ranges[keep], bearings[keep],
+                                              grid_r, grid_a)
+                            for keep in ([k for k in view if k not in drop]
+                                         for drop in [at_range] + [[k] for k in at_range])]
             margins.append(truth - max(alternatives))
             rest = [k for k in view if k not in at_range]
-            side_alone = max(_disc_set_ell(sc, pose, x, np.r_[rho[p, rest], rho[p, k]],
-                                           np.r_[phi[p, rest], phi[p, k]]) for k in at_range)
-            first.append(side_alone - best_with_centre(rest))
+            side_alone = max(_disc_set_ell(sc, pose, x, np.r_[ranges[rest], ranges[k]],
+                                           np.r_[bearings[rest], bearings[k]]) for k in at_range)
+            first.append(side_alone - _best_with_centre(sc, pose, x, ranges[rest],
+                                                        bearings[rest], grid_r, grid_a))
     print(f"{sonar}, centre sector, {lo:g}–{hi:g} m, {maps} maps of seed {seed}: confident "
           "cell-pings (belief ≥ 0.99)")
     for kind, (both, turning, total) in counts.items():

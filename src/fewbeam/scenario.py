@@ -29,8 +29,13 @@ from .avoidance import (
     level_yaw_rate,
 )
 from .mapping import DEFAULT_PRIOR, MeasurementModel, grid_for_sonar
-from .mapping.motion import (MotionTables, TransitionOperator, sector_rotation,
-                             translation_operator, width_ratio)
+from .mapping.motion import (
+    MotionTables,
+    TransitionOperator,
+    sector_rotation,
+    translation_operator,
+    width_ratio,
+)
 from .sonar import Sonar, preset, simulator
 from .vehicle import VehicleConfig
 from .world import Environment, Obstacles, WorldConfig, generate_obstacles
