@@ -103,9 +103,10 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
         numba.core.caching.CacheImpl._locator_classes.insert(0, _locator)
 
 
-FIRST_RUN_S = 35
-"""About how long the first run on a machine compiles: 32–35 s measured for the episode loop
-(``fewbeam demo`` 38 s in all) with an empty cache on a 2-core machine."""
+FIRST_RUN_S = 75
+"""About how long the first run on a machine compiles: 72–84 s measured for the episode loop
+with an empty cache on this 2-core machine (AMD EPYC), since the joint explanation of §4.2
+(32–35 s before it, on an Intel Xeon); ``fewbeam demo`` took 87 s in all there."""
 
 
 @contextlib.contextmanager

@@ -694,7 +694,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
                 bn = n
                 break
         # the chosen cell's echo: its points weighted by their likelihood (given S)
-        _lambda_given(bn, bn + 1, bs, bs + 1, x, extra, rsnr, rgath, rwork, r32, log_q, lam)
+        _lambda_given(bn, bn + 1, np.int64(bs), bs + 1, x, extra, rsnr, rgath, rwork, r32, log_q,
+                      lam)
         top = -1e300
         for q in range(n_q):
             top = max(top, vals[q])
@@ -715,7 +716,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
         n_picks += 1
         lo = max(bn - NEIGHBOUR_RINGS, 0)
         hi = min(bn + NEIGHBOUR_RINGS + 1, n_rings)
-        _lambda_given(lo, hi, 0, n_sectors, x, extra, rsnr, rgath, rwork, r32, log_q, lam)
+        _lambda_given(lo, hi, np.int64(0), n_sectors, x, extra, rsnr, rgath, rwork, r32, log_q,
+                      lam)
         n_w = hi - lo
         for s in range(n_sectors):      # Λ̃ = ln(e^{ln(1−η) + Λ} + e^{body}), in float32 passes
             for n in range(lo, hi):
@@ -736,7 +738,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
         s = pick[0, k]
         n = pick[1, k]
         _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
-        _lambda_given(n, n + 1, s, s + 1, x, extra, rsnr, rgath, rwork, r32, log_q, lam)
+        _lambda_given(n, n + 1, np.int64(s), s + 1, x, extra, rsnr, rgath, rwork, r32, log_q,
+                      lam)
         _add_echo(extra, w[k], rsnr, rgath, s, n, 1.0)
         own[s, n] = _log_add(log_face[s, n] + lam[s, n], body[s, n])
     for s in range(n_mapped):
