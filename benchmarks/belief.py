@@ -509,9 +509,9 @@ def oneping(sonar: str, maps: int, seed: int, *, explanation: str, bearings: int
 GHOST_NEAR_M = 2.5
 """`ghosts`: an obstacle's face this close to a cell's range counts as at that range."""
 
-FULL_TURN = 0.07
-"""`ghosts`: a heading change per ping above this (rad) is a full-rate turn (0.075 at
-0.15 rad/s and 0.5 s)."""
+FULL_TURN = 0.9
+"""`ghosts`: a heading change per ping above this share of the vehicle's largest
+(max turn rate × ping interval) is a full-rate turn."""
 
 
 def _disc_set_ell(sc, pose, x, ranges_m, bearings_rad) -> float:
@@ -547,7 +547,8 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
         r = grid.ring_centres_m
         in_band = (r >= lo) & (r < hi)
         poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-        turn = np.abs(np.diff(poses[:, 2], prepend=poses[0, 2])) > FULL_TURN
+        full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
+        turn = np.abs(np.diff(poses[:, 2], prepend=poses[0, 2])) > full
         face = rho - obstacles.radius_m[None, :]
         last = -10
         for p, n in zip(*np.nonzero((beliefs[:, centre] >= 0.99) & in_band[None, :]),
@@ -564,7 +565,7 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
             last = p                       # one case per few pings: cases from many encounters
             pose = Pose(*poses[p])
             x = history["ping"][p].intensity * sc.measurement.inv_background
-            view = np.nonzero(rho[p] < sc.world.design_range_m * 1.6)[0]
+            view = np.nonzero(rho[p] - obstacles.radius_m < grid.ring_edges_m[-1])[0]
             truth = _disc_set_ell(sc, pose, x, rho[p, view], phi[p, view])
             at_range = [k for k in view if sides[k]]
             grid_r = np.arange(r[n] - 0.5, r[n] + 2.0 * sc.measurement.obstacle_radius_m + 0.01,
