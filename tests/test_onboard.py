@@ -3,11 +3,19 @@ makes the loop's decisions)."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
 from fewbeam.episode import run_episode
-from fewbeam.onboard import OnboardSystem
+from fewbeam.onboard import (
+    OnboardSystem,
+    kernels,
+    new_state,
+    onboard_model,
+    onboard_update,
+    update_belief,
+)
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Obstacles, Pose
@@ -61,3 +69,30 @@ def test_each_onboard_system_has_a_state_of_its_own(scenario):
                 np.random.default_rng(1))             # the loop has its own state too
     second.step(pings[0], 0.0)
     np.testing.assert_array_equal(first.belief, held)
+
+
+@numba.njit
+def _update_through(belief, predicted, llr, scratch, llr_scratch, level, motion, layout, limit,
+                    intensity, predict, measure):
+    update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, layout, limit,
+                  intensity, predict, measure)
+
+
+def test_the_update_through_kernels_is_the_update(scenario):
+    """The episode loop calls the predict and the LLR through their addresses
+    (onboard.kernels); the jitclass and onboard_update call them directly.  Same beliefs,
+    bit for bit, ping after ping, turning (a predict) or not."""
+    policy = scenario.policy("auto")
+    model, direct, through = (onboard_model(scenario, policy), new_state(scenario, policy),
+                              new_state(scenario, policy))
+    pings = pings_approaching(scenario, n=12)
+    predict, measure = kernels(model, through, pings[0])
+    for k, ping in enumerate(pings):
+        level = -1 if k == 0 else k % model.motion.rotation.shape[0]
+        direct.level[0] = level
+        onboard_update(model, direct, ping)
+        _update_through(through.belief, through.predicted, through.llr, through.scratch,
+                        through.llr_scratch, level, model.motion, model.llr,
+                        model.log_odds_limit, ping, predict, measure)
+        np.testing.assert_array_equal(through.belief, direct.belief)
+    assert direct.belief.max() > 0.5            # (an obstacle was seen: the test has teeth)

@@ -34,8 +34,8 @@ import numba
 import numpy as np
 
 from .avoidance import builtin_rule, command_level, decide, level_yaw_rate, policy_rule
-from .jit import compilation_notice, copy_into, inline, jit
-from .onboard import new_state, onboard_model, reset_state, update_belief
+from .jit import Kernel, compilation_notice, copy_into, inline, jit
+from .onboard import kernels, new_state, onboard_model, reset_state, update_belief
 from .scenario import POLICIES, Scenario
 from .sonar import Ping, obstacle_echoes, ping_into, preset
 from .vehicle import advance
@@ -119,7 +119,7 @@ def loop_source(rule):
     callee on the first run (~4 s).
     """
     def run_loop(limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
-                 needs_sonar, history, sensor_rng, motion_rng):
+                 needs_sonar, history, sensor_rng, motion_rng, sound, predict, measure):
         """One episode of a policy whose compiled rule is ``rule``; returns (outcome code, time,
         path, closest approach, interventions, pings, first detection range per obstacle).
 
@@ -129,7 +129,9 @@ def loop_source(rule):
         (:class:`~fewbeam.sonar.ObstacleEchoes`), ``model`` and ``state`` (the
         onboard step's, :mod:`fewbeam.onboard`; the state is overwritten),
         ``sectors`` (n_sectors, 2) the grid's sector edges, rad.  ``history`` is
-        written where it has room (:func:`new_history`).
+        written where it has room (:func:`new_history`).  ``sound``, ``predict``,
+        ``measure``: the ping, the predict and the LLR, called through their addresses
+        (:func:`_kernels`; three arguments, not a tuple, which numba would type anew each call).
         """
         n_beams, n_bins = ping.background.shape
         # every field the loop reads, read once: not per ping (see onboard.update_belief)
@@ -156,9 +158,9 @@ def loop_source(rule):
         positions = np.zeros((motion.substeps, 2))
         while t < limits.time_limit_s:
             if needs_sonar:
-                ping_into(intensity, echo, ping, obstacles, x, y, heading, sensor_rng)
+                sound(intensity, echo, ping, obstacles, x, y, heading, sensor_rng)
                 update_belief(belief, predicted, llr, scratch, llr_scratch, level[0], motion_tables,
-                              layout, log_odds_limit, intensity)
+                              layout, log_odds_limit, intensity, predict, measure)
                 if n_obstacles:
                     _note_detections(detected, belief, x, y, heading, ox, oy, obstacles.radius_m,
                                      sectors, cell_length_m)
@@ -255,14 +257,15 @@ def run_episode(scenario: Scenario, policy, obstacles: Obstacles,
     same episode, and sensor noise does not perturb the motion noise.
     ``record``: keep the history a figure is drawn from (same episode).
     """
-    loop, head, model, state, tail, empty = _inputs(scenario, policy)
+    loop, head, model, state, tail, empty, compiled = _inputs(scenario, policy)
     if record:
         capacity = int(math.ceil(scenario.time_limit_s / scenario.sonar.ping_interval_s)) + 1
         history = new_history(scenario, capacity)
     else:
         history = empty
     code, t, path, closest, interventions, pings, detected = loop(
-        *head, obstacle_echoes(obstacles), model, state, *tail, history, sensor_rng, motion_rng)
+        *head, obstacle_echoes(obstacles), model, state, *tail, history, sensor_rng, motion_rng,
+        *compiled)
     return EpisodeResult(Outcome.from_code(code), t, path, closest, interventions, pings,
                          detected, _history(history, pings, policy, scenario.simulator)
                          if record else None)
@@ -287,15 +290,26 @@ def _inputs(scenario: Scenario, policy) -> tuple:
     if held is not None and held[0]() is scenario:
         return held[1]
     sim = scenario.simulator
+    model, state = onboard_model(scenario, policy), new_state(scenario, policy)
     inputs = (loop_for(policy_rule(policy)),
-              (scenario.limits(), scenario.vehicle.motion(), sim.tables),
-              onboard_model(scenario, policy), new_state(scenario, policy),
+              (scenario.limits(), scenario.vehicle.motion(), sim.tables), model, state,
               (np.ascontiguousarray(scenario.grid.sector_edges_rad),
                float(scenario.grid.cell_length_m), bool(policy.needs_sonar)),
-              new_history(scenario, 0))
+              new_history(scenario, 0), _kernels(sim.tables, model, state))
     with _INPUTS_LOCK:
         _INPUTS[policy] = (weakref.ref(scenario), inputs)
     return inputs
+
+
+def _kernels(tables, model, state) -> tuple[Kernel, Kernel, Kernel]:
+    """:func:`ping_into` for ``tables``, and :func:`~fewbeam.onboard.update_belief`'s predict
+    and LLR for ``model`` and ``state`` (:func:`~fewbeam.onboard.kernels`), as
+    :class:`~fewbeam.jit.Kernel` objects: each is compiled (or loaded) once and not optimised
+    again inside the loop (§8 of docs/model.md)."""
+    intensity = np.zeros(tables.background.shape)
+    sound = Kernel.of(ping_into, intensity, intensity, tables, obstacle_echoes(Obstacles.none()),
+                      0.0, 0.0, 0.0, np.random.default_rng(0))
+    return (sound, *kernels(model, state, intensity))
 
 
 def _history(history: History, pings: int, policy, sim) -> dict:

@@ -26,11 +26,13 @@ import hashlib
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import llvmlite.binding
 import numba
 import numba.core.caching
+import numba.experimental.function_type  # (registers the typing of Kernel)
 import numpy as np
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -103,10 +105,11 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
         numba.core.caching.CacheImpl._locator_classes.insert(0, _locator)
 
 
-FIRST_RUN_S = 75
-"""About how long the first run on a machine compiles: 72–84 s measured for the episode loop
-with an empty cache on this 2-core machine (AMD EPYC), since the joint explanation of §4.2
-(32–35 s before it, on an Intel Xeon); ``fewbeam demo`` took 87 s in all there."""
+FIRST_RUN_S = 40
+"""About how long the first run on a machine compiles: 39–40 s for the episode loop with an
+empty cache on this 2-core machine (AMD EPYC), since the loop calls the ping, the predict and
+the LLR through their addresses (:class:`Kernel`); 51–52 s before, on the same machine (72–84
+s on the one measured before it)."""
 
 
 @contextlib.contextmanager
@@ -177,6 +180,66 @@ def helper(fn=None, *, fastmath=False, error_model="python"):
     def wrap(f):
         return numba.extending.register_jitable(fastmath=fastmath, error_model=error_model)(f)
     return wrap if fn is None else wrap(fn)
+
+
+class Kernel(numba.core.types.WrapperAddressProtocol):
+    """A compiled function that other compiled functions call through its address.
+
+    numba links every compiled callee into its caller's module and optimises
+    the whole module again, so each level of a call chain (the LLR kernel in
+    the onboard update in the episode loop, in a benchmark's loop, in the
+    onboard jitclass) paid for the kernels below it once more on the first
+    run.  A ``Kernel`` passed as an argument (or as a field of a named tuple)
+    is typed as a first-class function of one signature: its caller holds an
+    indirect call, and the kernel is compiled, optimised and cached once, by
+    its own dispatcher.  For the large kernels only, where a call costs
+    nothing beside the work (an indirect call is never inlined).
+
+    ``dispatcher`` is a :func:`jit` function, ``signature`` a numba signature
+    (:meth:`of` builds it from example arguments).
+    """
+
+    def __init__(self, dispatcher, signature):
+        self.dispatcher = dispatcher
+        self._signature = signature
+        self.numba_type = numba.types.FunctionType(signature)
+        self._address = None
+
+    @classmethod
+    def of(cls, dispatcher, *args) -> Kernel:
+        """The kernel of ``dispatcher`` for arguments typed like ``args``, returning nothing."""
+        return cls(dispatcher, numba.types.none(*(numba.typeof(a) for a in args)))
+
+    def signature(self):
+        return self._signature
+
+    def __wrapper_address__(self):
+        if self._address is None:       # compiles, or loads from the on-disk cache, once
+            self.dispatcher.compile(self._signature.args)
+            result = self.dispatcher.overloads[self._signature.args]
+            self._address = result.library.get_pointer_to_function(
+                result.fndesc.llvm_cfunc_wrapper_name)
+        return self._address
+
+    def __call__(self, *args):
+        return self.dispatcher(*args)
+
+    def __reduce__(self):               # (an address is only good in the process it is from)
+        return Kernel, (self.dispatcher, self._signature)
+
+    def __repr__(self):
+        return f"Kernel({self.dispatcher.py_func.__qualname__}, {self._signature})"
+
+
+warnings.filterwarnings("ignore", "First-class function type feature is experimental",
+                        numba.core.errors.NumbaExperimentalFeatureWarning)
+"""numba calls first-class functions experimental (since 0.49, 2020); fewbeam relies on what
+tests/test_jit.py checks of them: the same results, called through the address, picklable."""
+
+
+@numba.extending.typeof_impl.register(Kernel)
+def _typeof_kernel(val, c):
+    return val.numba_type               # (built once: a signature of named tuples is slow to type)
 
 
 @inline

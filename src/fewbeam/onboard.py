@@ -43,7 +43,7 @@ from .avoidance import (
     decide,
     policy_rule,
 )
-from .jit import copy_into, helper, inline, jit
+from .jit import Kernel, copy_into, inline, jit
 from .mapping.coverage import coverage, coverage_tables
 from .mapping.llr import LLRLayout, LLRScratch, llr_into
 from .mapping.motion import MotionTables, predict_level_into
@@ -104,11 +104,25 @@ def reset_state(model, state):
     state.memory[0] = 0.0
 
 
-@helper
+def kernels(model: OnboardModel, state: OnboardState, intensity: np.ndarray
+            ) -> tuple[Kernel, Kernel]:
+    """:func:`predict_level_into` and :func:`llr_into` for the types of ``model``, ``state``
+    and a ping's ``intensity``, as :class:`~fewbeam.jit.Kernel` objects: what the episode loop
+    gives :func:`update_belief`, so that compiling the loop does not optimise them again."""
+    return (Kernel.of(predict_level_into, state.predicted, model.motion, 0, state.belief,
+                      state.scratch),
+            Kernel.of(llr_into, state.llr, intensity, state.belief, model.llr, state.llr_scratch))
+
+
+@inline
 def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, layout,
-                  log_odds_limit, intensity):
+                  log_odds_limit, intensity, predict, measure):
     """Predict ``belief`` with yaw-rate level ``level`` (none if < 0), then the Bayes update
     with one ping's ``intensity`` (n_beams, n_bins), µPa²; the other arrays are scratch.
+    ``predict`` and ``measure`` are :func:`predict_level_into` and :func:`llr_into`, or the
+    :class:`~fewbeam.jit.Kernel` objects of :func:`kernels`.  Inlined as numba IR (a few
+    lines), so that a caller that passes the functions themselves calls them directly: passed
+    through a compiled call, a function is a run-time global, and its caller cannot be cached.
 
     Takes the pieces of a model and a state rather than the named tuples: the
     episode loop reads them out once per episode, because reading a tuple of
@@ -117,9 +131,9 @@ def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, l
     """
     source = belief
     if level >= 0:
-        predict_level_into(predicted, motion, level, belief, scratch)
+        predict(predicted, motion, level, belief, scratch)
         source = predicted
-    llr_into(llr, intensity, source, layout, llr_scratch)
+    measure(llr, intensity, source, layout, llr_scratch)
     bayes_update_into(belief, source, llr, log_odds_limit, scratch)
 
 
@@ -127,7 +141,8 @@ def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, l
 def update_state(model, state, intensity):
     """:func:`update_belief` of ``state`` with ``model`` and one ping's ``intensity``."""
     update_belief(state.belief, state.predicted, state.llr, state.scratch, state.llr_scratch,
-                  state.level[0], model.motion, model.llr, model.log_odds_limit, intensity)
+                  state.level[0], model.motion, model.llr, model.log_odds_limit, intensity,
+                  predict_level_into, llr_into)
 
 
 @jit
@@ -293,5 +308,5 @@ class OnboardSystem:
         return self._system.decide(float(heading_rad), float(x_m), float(y_m))
 
 
-__all__ = ["ObstacleEchoes", "OnboardModel", "OnboardState", "OnboardSystem", "new_state",
-           "onboard_decide", "onboard_model", "onboard_update", "reset_state"]
+__all__ = ["ObstacleEchoes", "OnboardModel", "OnboardState", "OnboardSystem", "kernels",
+           "new_state", "onboard_decide", "onboard_model", "onboard_update", "reset_state"]
