@@ -45,7 +45,7 @@ from .avoidance import (
 )
 from .jit import Kernel, copy_into, inline, jit
 from .mapping.coverage import coverage, coverage_tables
-from .mapping.llr import LLRLayout, LLRScratch, llr_into
+from .mapping.llr import LLRLayout, LLRScratch, llr_into, llr_kernel
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
 from .scenario import Scenario
@@ -111,7 +111,8 @@ def kernels(model: OnboardModel, state: OnboardState, intensity: np.ndarray
     gives :func:`update_belief`, so that compiling the loop does not optimise them again."""
     return (Kernel.of(predict_level_into, state.predicted, model.motion, 0, state.belief,
                       state.scratch),
-            Kernel.of(llr_into, state.llr, intensity, state.belief, model.llr, state.llr_scratch))
+            Kernel.of(llr_kernel(model.llr), state.llr, intensity, state.belief, model.llr,
+                      state.llr_scratch))
 
 
 @inline

@@ -798,16 +798,10 @@ class LLRScratch(NamedTuple):
     jwork32: np.ndarray         # (2, W·BT·S·Q) float32: 1 + s', its logarithm
 
 
-@jit(fastmath=FASTMATH, error_model="numpy")
-def llr_into(out, intensity, belief, layout, scratch):
-    """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
-
-    ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
-    ``belief`` (n_sectors, n_rings) the predicted belief it is explained against;
-    ``out`` receives the LLR, shape (n_sectors, n_rings), nats; ``layout``
-    from :func:`prepare_llr`, ``scratch`` from :func:`new_llr_scratch`.  The
-    call allocates nothing.
-    """
+@helper(fastmath=FASTMATH, error_model="numpy")
+def _fused_stage(intensity, layout, scratch):
+    """The cell stage of the fused layout: each cell's largest ℓ and Σ e^(ℓ − largest) of one
+    ping (``intensity`` (n_beams, n_bins), µPa²) into ``scratch.cells[0]`` and ``[1]``."""
     (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
      n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
      joint, rsnr, rgath) = layout
@@ -820,60 +814,142 @@ def llr_into(out, intensity, belief, layout, scratch):
         src = intensity[b]
         for k in range(n_bins):
             dst[k] = src[k] * inv[k]
-    if fused:                           # tap t of group u at ring n is x[start + n]
-        n_group, n_taps, n_pad = taps32.shape
-        for u in range(n_group):
-            for t in range(n_taps):
-                start = gather[u, t, 0]
-                dst = taps32[u, t]
-                src = x[start:start + n_pad]
-                for n in range(n_pad):          # (finite in float32 even at ±200 dB)
-                    dst[n] = np.float32(min(src[n], _X_MAX))
-        _cells_fused(g32, const32, taps32, cells32[0], cells32[1])
-        n_sectors = const_ref.shape[0]
-        for s in range(n_sectors):
-            top = cells[0, s]
-            tot = cells[1, s]
-            top32 = cells32[0, s]
-            tot32 = cells32[1, s]
-            ref = const_ref[s]
-            for n in range(n_pad):
-                top[n] = np.float64(top32[n]) + ref[n]
-                tot[n] = np.float64(tot32[n])
-        # the blocks of 16 rings with a loud tap, listed without a branch
-        a0, a1, a2, a3, a4, a5 = taps32[0, 0], taps32[0, 1], taps32[0, 2], taps32[0, 3], \
-            taps32[0, 4], taps32[0, 5]
-        b0, b1, b2, b3, b4, b5 = taps32[1, 0], taps32[1, 1], taps32[1, 2], taps32[1, 3], \
-            taps32[1, 4], taps32[1, 5]
+    # tap t of group u at ring n is x[start + n]
+    n_group, n_taps, n_pad = taps32.shape
+    for u in range(n_group):
+        for t in range(n_taps):
+            start = gather[u, t, 0]
+            dst = taps32[u, t]
+            src = x[start:start + n_pad]
+            for n in range(n_pad):          # (finite in float32 even at ±200 dB)
+                dst[n] = np.float32(min(src[n], _X_MAX))
+    _cells_fused(g32, const32, taps32, cells32[0], cells32[1])
+    n_sectors = const_ref.shape[0]
+    for s in range(n_sectors):
+        top = cells[0, s]
+        tot = cells[1, s]
+        top32 = cells32[0, s]
+        tot32 = cells32[1, s]
+        ref = const_ref[s]
         for n in range(n_pad):
-            loudest[n] = max(max(max(max(a0[n], a1[n]), max(a2[n], a3[n])),
-                                 max(max(a4[n], a5[n]), max(b0[n], b1[n]))),
-                             max(max(b2[n], b3[n]), max(b4[n], b5[n])))
-        n_loud = 0
-        m = taps.shape[2]
-        for j in range(n_pad // m):
-            block = loudest[j * m:(j + 1) * m]
-            top32 = block[0]
-            for n in range(1, m):
-                top32 = max(top32, block[n])
-            loud[n_loud] = j
-            n_loud += top32 >= LOUD
-        # (in this layout ``taps`` and ``ell`` are the redo's scratch for one block)
-        _cells_fused_exact(g, const, x, gather, taps, loud, n_loud, ell, cells[0], cells[1])
+            top[n] = np.float64(top32[n]) + ref[n]
+            tot[n] = np.float64(tot32[n])
+    # the blocks of 16 rings with a loud tap, listed without a branch
+    a0, a1, a2, a3, a4, a5 = taps32[0, 0], taps32[0, 1], taps32[0, 2], taps32[0, 3], \
+        taps32[0, 4], taps32[0, 5]
+    b0, b1, b2, b3, b4, b5 = taps32[1, 0], taps32[1, 1], taps32[1, 2], taps32[1, 3], \
+        taps32[1, 4], taps32[1, 5]
+    for n in range(n_pad):
+        loudest[n] = max(max(max(max(a0[n], a1[n]), max(a2[n], a3[n])),
+                             max(max(a4[n], a5[n]), max(b0[n], b1[n]))),
+                         max(max(b2[n], b3[n]), max(b4[n], b5[n])))
+    n_loud = 0
+    m = taps.shape[2]
+    for j in range(n_pad // m):
+        block = loudest[j * m:(j + 1) * m]
+        top32 = block[0]
+        for n in range(1, m):
+            top32 = max(top32, block[n])
+        loud[n_loud] = j
+        n_loud += top32 >= LOUD
+    # (in this layout ``taps`` and ``ell`` are the redo's scratch for one block)
+    _cells_fused_exact(g, const, x, gather, taps, loud, n_loud, ell, cells[0], cells[1])
+
+
+@helper(fastmath=FASTMATH, error_model="numpy")
+def _blocked_stage(intensity, layout, scratch):
+    """:func:`_fused_stage` of the blocked layout."""
+    (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
+     n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
+     joint, rsnr, rgath) = layout
+    (x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32,
+     jextra, jcells, jpick, jw, jwork, jwork32) = scratch
+    n_beams, n_bins = intensity.shape
+    for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
+        dst = x[b * row_width + margin:b * row_width + margin + n_bins]
+        inv = inv_background[b * n_bins:(b + 1) * n_bins]
+        src = intensity[b]
+        for k in range(n_bins):
+            dst[k] = src[k] * inv[k]
+    n_group, n_taps, n_pad = taps.shape
+    for u in range(n_group):
+        for t in range(n_taps):
+            for n in range(n_pad):
+                taps[u, t, n] = x[gather[u, t, n]]
+    _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
+
+
+@inline
+def _explained_jointly(out, belief, layout, scratch):
+    """:func:`_explain_jointly` of the cell stage in ``scratch``, into ``out``."""
+    cells = scratch.cells
+    _explain_jointly(cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
+                     scratch.jextra, scratch.jcells, scratch.jpick, scratch.jw, scratch.jwork,
+                     scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
+                     layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
+                     layout.log_prior_odds, layout.limit, out)
+
+
+@inline
+def _explained_away(out, belief, layout, scratch):
+    """:func:`_explain_away` of the cell stage in ``scratch``, into ``out``."""
+    cells = scratch.cells
+    _explain_away(cells[0], cells[1], belief, cells[2:], scratch.work32, scratch.rings,
+                  layout.log_face, layout.log_body, layout.ring_params, layout.n_mapped,
+                  layout.n_front, layout.log_q, layout.log_prior_odds, layout.limit, out)
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def llr_into(out, intensity, belief, layout, scratch):
+    """Per-cell LLR of one ping into ``out``; see MeasurementModel.llr_from_intensity.
+
+    ``intensity`` is the ping's linear intensity (n_beams, n_bins), µPa²;
+    ``belief`` (n_sectors, n_rings) the predicted belief it is explained against;
+    ``out`` receives the LLR, shape (n_sectors, n_rings), nats; ``layout``
+    from :func:`prepare_llr`, ``scratch`` from :func:`new_llr_scratch`.  The
+    call allocates nothing.  :func:`llr_kernel` gives the same function for one layout's
+    kind only (what the episode loop calls: the other kinds are then not compiled).
+    """
+    if layout.fused:
+        _fused_stage(intensity, layout, scratch)
     else:
-        n_group, n_taps, n_pad = taps.shape
-        for u in range(n_group):
-            for t in range(n_taps):
-                for n in range(n_pad):
-                    taps[u, t, n] = x[gather[u, t, n]]
-        _cells_blocked(g, const, taps, ell, rel, cells[0], cells[1], n_p)
-    if joint:
-        _explain_jointly(cells[0], cells[1], belief, x, rsnr, rgath, jextra, jcells,
-                         jpick, jw, jwork, jwork32, work32, log_face, log_body, ring_params,
-                         n_mapped, n_front, log_q, log_prior_odds, limit, out)
+        _blocked_stage(intensity, layout, scratch)
+    if layout.joint:
+        _explained_jointly(out, belief, layout, scratch)
     else:
-        _explain_away(cells[0], cells[1], belief, cells[2:], work32, rings, log_face, log_body,
-                      ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out)
+        _explained_away(out, belief, layout, scratch)
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _llr_fused_joint(out, intensity, belief, layout, scratch):
+    _fused_stage(intensity, layout, scratch)
+    _explained_jointly(out, belief, layout, scratch)
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _llr_fused_pairwise(out, intensity, belief, layout, scratch):
+    _fused_stage(intensity, layout, scratch)
+    _explained_away(out, belief, layout, scratch)
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _llr_blocked_joint(out, intensity, belief, layout, scratch):
+    _blocked_stage(intensity, layout, scratch)
+    _explained_jointly(out, belief, layout, scratch)
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _llr_blocked_pairwise(out, intensity, belief, layout, scratch):
+    _blocked_stage(intensity, layout, scratch)
+    _explained_away(out, belief, layout, scratch)
+
+
+def llr_kernel(layout):
+    """:func:`llr_into` for ``layout``'s kind (fused or blocked, joint or pairwise) only: the
+    same arithmetic, and only that kind is compiled."""
+    return {(True, True): _llr_fused_joint, (True, False): _llr_fused_pairwise,
+            (False, True): _llr_blocked_joint,
+            (False, False): _llr_blocked_pairwise}[bool(layout.fused), bool(layout.joint)]
 
 
 def prepare_llr(model, limit: float, *, fused: bool | None = None
