@@ -105,11 +105,11 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
         numba.core.caching.CacheImpl._locator_classes.insert(0, _locator)
 
 
-FIRST_RUN_S = 40
-"""About how long the first run on a machine compiles: 39–40 s for the episode loop with an
+FIRST_RUN_S = 35
+"""About how long the first run on a machine compiles: 35–36 s for the episode loop with an
 empty cache on this 2-core machine (AMD EPYC), since the loop calls the ping, the predict and
-the LLR through their addresses (:class:`Kernel`); 51–52 s before, on the same machine (72–84
-s on the one measured before it)."""
+its layout's own LLR through their addresses (:class:`Kernel`, ``llr.llr_kernel``); 51–52 s
+before, on the same machine (72–84 s on the one measured before it)."""
 
 
 @contextlib.contextmanager
