@@ -189,11 +189,18 @@ class Kernel(numba.core.types.WrapperAddressProtocol):
     the whole module again, so each level of a call chain (the LLR kernel in
     the onboard update in the episode loop, in a benchmark's loop, in the
     onboard jitclass) paid for the kernels below it once more on the first
-    run.  A ``Kernel`` passed as an argument (or as a field of a named tuple)
-    is typed as a first-class function of one signature: its caller holds an
-    indirect call, and the kernel is compiled, optimised and cached once, by
-    its own dispatcher.  For the large kernels only, where a call costs
-    nothing beside the work (an indirect call is never inlined).
+    run.  A ``Kernel`` passed as an argument is typed as a first-class
+    function of one signature: its caller holds an indirect call, and the
+    kernel is compiled, optimised and cached once, by its own dispatcher.
+    For the large kernels only, where a call costs nothing beside the work
+    (an indirect call is never inlined), and for kernels that raise nothing:
+    numba's C wrapper prints an exception and returns.
+
+    Pass it as an argument of its own, not inside a named tuple or a tuple:
+    numba types a tuple of arrays from Python by a fast fingerprint, and an
+    object inside one sends the whole tuple to the typing in Python (0.5 ms
+    for an onboard model, measured), and a tuple of kernels is unified anew
+    at every call (60 µs for three, against 18 µs as three arguments).
 
     ``dispatcher`` is a :func:`jit` function, ``signature`` a numba signature
     (:meth:`of` builds it from example arguments).

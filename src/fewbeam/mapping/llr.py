@@ -798,22 +798,29 @@ class LLRScratch(NamedTuple):
     jwork32: np.ndarray         # (2, W·BT·S·Q) float32: 1 + s', its logarithm
 
 
-@helper(fastmath=FASTMATH, error_model="numpy")
-def _fused_stage(intensity, layout, scratch):
-    """The cell stage of the fused layout: each cell's largest ℓ and Σ e^(ℓ − largest) of one
-    ping (``intensity`` (n_beams, n_bins), µPa²) into ``scratch.cells[0]`` and ``[1]``."""
-    (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
-     n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
-     joint, rsnr, rgath) = layout
-    (x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32,
-     jextra, jcells, jpick, jw, jwork, jwork32) = scratch
+@inline
+def _normalise(intensity, layout, x):
+    """x = z / B of one ping (``intensity`` (n_beams, n_bins), µPa²), into rows of
+    ``layout.row_width`` after a margin of ``layout.margin`` (the padding stays zero)."""
     n_beams, n_bins = intensity.shape
-    for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
+    row_width, margin, inv_background = layout.row_width, layout.margin, layout.inv_background
+    for b in range(n_beams):
         dst = x[b * row_width + margin:b * row_width + margin + n_bins]
         inv = inv_background[b * n_bins:(b + 1) * n_bins]
         src = intensity[b]
         for k in range(n_bins):
             dst[k] = src[k] * inv[k]
+
+
+@helper(fastmath=FASTMATH, error_model="numpy")
+def _fused_stage(intensity, layout, scratch):
+    """The cell stage of the fused layout: each cell's largest ℓ and Σ e^(ℓ − largest) of one
+    ping (``intensity`` (n_beams, n_bins), µPa²) into ``scratch.cells[0]`` and ``[1]``."""
+    g, const, g32, const32 = layout.g, layout.const, layout.g32, layout.const32
+    const_ref, gather = layout.const_ref, layout.gather
+    x, taps, taps32, cells32 = scratch.x, scratch.taps, scratch.taps32, scratch.cells32
+    loudest, loud, ell, cells = scratch.loudest, scratch.loud, scratch.ell, scratch.cells
+    _normalise(intensity, layout, x)
     # tap t of group u at ring n is x[start + n]
     n_group, n_taps, n_pad = taps32.shape
     for u in range(n_group):
@@ -859,18 +866,9 @@ def _fused_stage(intensity, layout, scratch):
 @helper(fastmath=FASTMATH, error_model="numpy")
 def _blocked_stage(intensity, layout, scratch):
     """:func:`_fused_stage` of the blocked layout."""
-    (g, const, g32, const32, const_ref, gather, inv_background, ring_params, log_face, log_body,
-     n_p, n_mapped, n_front, log_q, log_prior_odds, limit, row_width, margin, fused,
-     joint, rsnr, rgath) = layout
-    (x, taps, taps32, cells32, loudest, loud, ell, rel, cells, rings, work32,
-     jextra, jcells, jpick, jw, jwork, jwork32) = scratch
-    n_beams, n_bins = intensity.shape
-    for b in range(n_beams):            # x = z / B, into rows of ``row_width`` after a margin
-        dst = x[b * row_width + margin:b * row_width + margin + n_bins]
-        inv = inv_background[b * n_bins:(b + 1) * n_bins]
-        src = intensity[b]
-        for k in range(n_bins):
-            dst[k] = src[k] * inv[k]
+    g, const, gather, n_p = layout.g, layout.const, layout.gather, layout.n_points
+    x, taps, ell, rel, cells = scratch.x, scratch.taps, scratch.ell, scratch.rel, scratch.cells
+    _normalise(intensity, layout, x)
     n_group, n_taps, n_pad = taps.shape
     for u in range(n_group):
         for t in range(n_taps):
@@ -920,6 +918,8 @@ def llr_into(out, intensity, belief, layout, scratch):
         _explained_away(out, belief, layout, scratch)
 
 
+# One function of its own per kind, not four closures made by one factory: numba's on-disk
+# cache names a function by its qualified name, which closures of one factory share.
 @jit(fastmath=FASTMATH, error_model="numpy")
 def _llr_fused_joint(out, intensity, belief, layout, scratch):
     _fused_stage(intensity, layout, scratch)
