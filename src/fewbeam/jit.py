@@ -107,9 +107,9 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
 
 FIRST_RUN_S = 35
 """About how long the first run on a machine compiles: 35–36 s for the episode loop with an
-empty cache on this 2-core machine (AMD EPYC), since the loop calls the ping, the predict and
-its layout's own LLR through their addresses (:class:`Kernel`, ``llr.llr_kernel``); 51–52 s
-before, on the same machine (72–84 s on the one measured before it)."""
+empty cache on this 2-core machine (AMD EPYC; 43–44 s in a slower hour, when d83b6fc took
+63–65 s), since the loop calls the ping, the predict and its layout's own LLR through their
+addresses (:class:`Kernel`, ``llr.llr_kernel``); 51–52 s before, on the same machine."""
 
 
 @contextlib.contextmanager
