@@ -282,8 +282,10 @@ def _inputs(scenario: Scenario, policy) -> tuple:
 
     The onboard state is reused by the policy's next episode (the loop resets
     it): a policy object runs one episode at a time, as its ``decide`` keeps
-    an encounter's memory too.  Building them costs ~40 µs, about half a
-    ping's share of a whole episode.
+    an encounter's memory too.  Building them costs ~2 ms for three beams
+    (1.9 ms measured, of which 1.5 ms types the kernels' signatures; 0.4 ms
+    before them), once per policy object: a campaign's worker builds each of
+    its policies once.
     """
     with _INPUTS_LOCK:
         held = _INPUTS.get(policy)
