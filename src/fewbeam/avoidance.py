@@ -342,6 +342,55 @@ class TrajectoryOccupancy:
 
 
 @dataclass(frozen=True, eq=False)
+class TrajectorySamples:
+    """The sampled paths behind a :class:`TrajectoryTable`, before they are laid on a grid.
+
+    ``paths[(a, k)]`` holds action a's paths (x, y, heading; each (samples,
+    steps)) from heading error ``errors_rad[k]`` (k = 0 only for a turn, which
+    does not depend on it); ``progress_m`` and ``reach_m`` are as in the table.
+    """
+
+    errors_rad: np.ndarray
+    paths: dict
+    progress_m: np.ndarray
+    reach_m: np.ndarray
+
+    @classmethod
+    def draw(cls, config: AvoidanceConfig, *, surge_m_s: float, surge_std_m_s: float,
+             max_turn_rate_rad_s: float, yaw_rate_std_rad_s: float,
+             rng: np.random.Generator) -> TrajectorySamples:
+        """Every action's paths, in a fixed order of ``rng``'s draws (then the reaches)."""
+        n = int(round(HEADING_ERROR_MAX_RAD / HEADING_ERROR_STEP_RAD))
+        errors = HEADING_ERROR_STEP_RAD * np.arange(-n, n + 1)
+        common = dict(surge_m_s=surge_m_s, surge_std_m_s=surge_std_m_s,
+                      yaw_rate_std_rad_s=yaw_rate_std_rad_s,
+                      steering_gain_per_s=config.steering_gain_per_s,
+                      max_turn_rate_rad_s=max_turn_rate_rad_s, horizon_s=config.horizon_s,
+                      step_s=config.trajectory_step_s, samples=config.trajectory_samples, rng=rng)
+        paths = {}
+        progress = np.empty((len(config.actions), errors.size))
+        for a, action in enumerate(config.actions):
+            rows = errors if action.turn == 0.0 else (None,)
+            for k, error in enumerate(rows):
+                x, y, h = sample_paths(turn_rate_rad_s=action.turn * max_turn_rate_rad_s,
+                                       heading_error_rad=error, **common)
+                paths[(a, k)] = (x, y, h)
+                # the goal direction in the vehicle frame is at azimuth −error
+                e = errors if error is None else error
+                progress[a, k if error is not None else slice(None)] = (
+                    np.mean(x[:, -1]) * np.cos(e) - np.mean(y[:, -1]) * np.sin(e))
+        # (drawn after the occupancies, which therefore do not depend on it)
+        back = return_time_s(horizon_s=config.horizon_s, max_turn_rate_rad_s=max_turn_rate_rad_s,
+                             steering_gain_per_s=config.steering_gain_per_s)
+        reach = np.stack([
+            sample_reach(turn_rate_rad_s=(action.turn * max_turn_rate_rad_s if action.turn
+                                          else None),
+                         headings_rad=errors, return_s=back, **common)
+            for action in config.actions])
+        return cls(errors, paths, progress, reach)
+
+
+@dataclass(frozen=True, eq=False)
 class TrajectoryTable:
     """Trajectory occupancies of every action, the straight one per initial heading error.
 
@@ -359,43 +408,37 @@ class TrajectoryTable:
     def build(cls, grid: PolarGrid, config: AvoidanceConfig, *, surge_m_s: float,
               surge_std_m_s: float, max_turn_rate_rad_s: float, yaw_rate_std_rad_s: float,
               disc_radius_m: float, rng: np.random.Generator) -> TrajectoryTable:
-        n = int(round(HEADING_ERROR_MAX_RAD / HEADING_ERROR_STEP_RAD))
-        errors = HEADING_ERROR_STEP_RAD * np.arange(-n, n + 1)
-        common = dict(surge_m_s=surge_m_s, surge_std_m_s=surge_std_m_s,
-                      yaw_rate_std_rad_s=yaw_rate_std_rad_s,
-                      steering_gain_per_s=config.steering_gain_per_s,
-                      max_turn_rate_rad_s=max_turn_rate_rad_s, horizon_s=config.horizon_s,
-                      step_s=config.trajectory_step_s, samples=config.trajectory_samples, rng=rng)
+        """Sample the paths (:meth:`TrajectorySamples.draw`) and lay them on ``grid``."""
+        samples = TrajectorySamples.draw(config, surge_m_s=surge_m_s,
+                                         surge_std_m_s=surge_std_m_s,
+                                         max_turn_rate_rad_s=max_turn_rate_rad_s,
+                                         yaw_rate_std_rad_s=yaw_rate_std_rad_s, rng=rng)
+        return cls.from_samples(grid, config, samples, surge_m_s=surge_m_s,
+                                disc_radius_m=disc_radius_m)
+
+    @classmethod
+    def from_samples(cls, grid: PolarGrid, config: AvoidanceConfig,
+                     samples: TrajectorySamples, *, surge_m_s: float,
+                     disc_radius_m: float) -> TrajectoryTable:
+        """The occupancies of sampled paths on ``grid``.
+
+        The paths do not depend on the grid, so sonars that differ only in their
+        beams (a design search) share one draw and pay only for this step.
+        """
+        errors = samples.errors_rad
         q = np.empty((len(config.actions), errors.size, grid.size))
         outside = np.empty((len(config.actions), errors.size))
-        progress = np.empty((len(config.actions), errors.size))
-        for a, action in enumerate(config.actions):
-            rows = errors if action.turn == 0.0 else (None,)
-            for k, error in enumerate(rows):
-                x, y, h = sample_paths(turn_rate_rad_s=action.turn * max_turn_rate_rad_s,
-                                       heading_error_rad=error, **common)
-                occ = TrajectoryOccupancy.from_paths(
-                    grid, x, y, h, disc_radius_m=disc_radius_m, surge_m_s=surge_m_s,
-                    horizon_s=config.horizon_s, model=config.occupancy_model,
-                    obstacle_radius_m=config.assumed_obstacle_radius_m)
-                q[a, k] = occ.q.ravel()
-                outside[a, k] = occ.outside_area_m2
-                # the goal direction in the vehicle frame is at azimuth −error
-                e = errors if error is None else error
-                progress[a, k if error is not None else slice(None)] = (
-                    np.mean(x[:, -1]) * np.cos(e) - np.mean(y[:, -1]) * np.sin(e))
-            if action.turn != 0.0:
+        for (a, k), (x, y, h) in samples.paths.items():
+            occ = TrajectoryOccupancy.from_paths(
+                grid, x, y, h, disc_radius_m=disc_radius_m, surge_m_s=surge_m_s,
+                horizon_s=config.horizon_s, model=config.occupancy_model,
+                obstacle_radius_m=config.assumed_obstacle_radius_m)
+            q[a, k] = occ.q.ravel()
+            outside[a, k] = occ.outside_area_m2
+            if config.actions[a].turn != 0.0:
                 q[a, 1:] = q[a, 0]
                 outside[a, 1:] = outside[a, 0]
-        # (drawn after the occupancies, which therefore do not depend on it)
-        back = return_time_s(horizon_s=config.horizon_s, max_turn_rate_rad_s=max_turn_rate_rad_s,
-                             steering_gain_per_s=config.steering_gain_per_s)
-        reach = np.stack([
-            sample_reach(turn_rate_rad_s=(action.turn * max_turn_rate_rad_s if action.turn
-                                          else None),
-                         headings_rad=errors, return_s=back, **common)
-            for action in config.actions])
-        return cls(q, outside, progress, errors, reach)
+        return cls(q, outside, samples.progress_m, errors, samples.reach_m)
 
     def deviation_cost(self, config: AvoidanceConfig, surge_m_s: float) -> np.ndarray:
         """C0 per action and heading error: progress toward the goal lost over the horizon.

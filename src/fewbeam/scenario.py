@@ -25,6 +25,7 @@ from .avoidance import (
     Policy,
     SingleBeamReactionPolicy,
     Steering,
+    TrajectorySamples,
     TrajectoryTable,
     level_yaw_rate,
 )
@@ -229,7 +230,44 @@ def clear_shared_tables() -> None:
     """Forget the shared translation operators and trajectory tables (they are rebuilt)."""
     with _TABLES_LOCK:
         _TABLES.clear()
+        _SAMPLES.clear()
 
+
+
+_SAMPLES: dict = {}
+"""Sampled trajectories of recent (vehicle, avoidance, seed), which do not depend on the grid."""
+
+_SAMPLES_KEPT = 4
+"""How many :data:`_SAMPLES` entries a process keeps (~8 MB each with the defaults)."""
+
+
+def _trajectory_samples(vehicle: VehicleConfig, avoidance: AvoidanceConfig,
+                        seed: int) -> TrajectorySamples:
+    """The trajectory Monte Carlo of a scenario, drawn once per distinct inputs.
+
+    Two thirds of a new grid's trajectory table is drawing the paths (measured:
+    0.6 of 0.9 s for ``three``), which do not depend on the grid; sonars that
+    differ only in their beams, as a design search's candidates do, share it.
+    """
+    key = (vehicle.surge_m_s, vehicle.assumed_surge_std_m_s, vehicle.max_turn_rate_rad_s,
+           vehicle.assumed_yaw_rate_std_rad_s, avoidance, int(seed))
+    with _TABLES_LOCK:
+        samples = _SAMPLES.get(key)
+    if samples is None:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7A11]))
+        samples = TrajectorySamples.draw(
+            avoidance, surge_m_s=vehicle.surge_m_s,
+            surge_std_m_s=vehicle.assumed_surge_std_m_s,
+            max_turn_rate_rad_s=vehicle.max_turn_rate_rad_s,
+            yaw_rate_std_rad_s=vehicle.assumed_yaw_rate_std_rad_s, rng=rng)
+        for x, y, h in samples.paths.values():
+            for array in (x, y, h):
+                array.flags.writeable = False
+        with _TABLES_LOCK:
+            while len(_SAMPLES) >= _SAMPLES_KEPT:
+                _SAMPLES.pop(next(iter(_SAMPLES)))
+            samples = _SAMPLES.setdefault(key, samples)
+    return samples
 
 
 def _shared_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: AvoidanceConfig,
@@ -251,13 +289,10 @@ def _shared_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: A
     if tables is None:
         translation = translation_operator(grid, interval_s, vehicle.surge_m_s,
                                            vehicle.assumed_surge_std_m_s)
-        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7A11]))
-        trajectories = TrajectoryTable.build(
-            grid, avoidance, surge_m_s=vehicle.surge_m_s,
-            surge_std_m_s=vehicle.assumed_surge_std_m_s,
-            max_turn_rate_rad_s=vehicle.max_turn_rate_rad_s,
-            yaw_rate_std_rad_s=vehicle.assumed_yaw_rate_std_rad_s,
-            disc_radius_m=vehicle.radius_m + avoidance.safety_margin_m, rng=rng)
+        trajectories = TrajectoryTable.from_samples(
+            grid, avoidance, _trajectory_samples(vehicle, avoidance, seed),
+            surge_m_s=vehicle.surge_m_s,
+            disc_radius_m=vehicle.radius_m + avoidance.safety_margin_m)
         for array in (trajectories.q, trajectories.outside_area_m2, trajectories.progress_m,
                       trajectories.errors_rad, trajectories.reach_m, translation.data,
                       translation.indices, translation.indptr):
