@@ -12,6 +12,12 @@ Subcommands::
     fewbeam export DIR [--output FILE|-]    the episode table as CSV
     fewbeam calibrate [--sonar S …] [--maps N] [--seed S] [--workers K] [--out DIR]
                                             the belief scored against the true sea
+    fewbeam design SPEC.toml --out DIR [--workers K] [--scheduler ADDRESS] [--seed S]
+                                            which few beams: a search over layouts, the front
+                                            on fresh maps
+    fewbeam sensitivity SPEC.toml --out DIR [--workers K] [--scheduler ADDRESS] [--seed S]
+                                            which of the paper's open choices decide its
+                                            conclusion: Morris, then Sobol indices
     fewbeam plot FIGURE [--sonar S] [--out FILE|DIR]
         FIGURE: beam-pattern (fig0), returns (fig9), background, polar-map (fig1),
                 propagation (fig2), local-map (fig8)
@@ -280,6 +286,39 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_design(args) -> int:
+    """Search beam layouts (NSGA-II) on paired maps; the front on fresh maps; a report."""
+    import time
+
+    from .design import load_design
+    from .design.report import run_design
+    from .design.search import check_design
+
+    spec = load_design(args.spec)
+    check_design(spec, args.out, workers=args.workers, seed=args.seed)
+    t0 = time.perf_counter()
+    report = run_design(spec, args.out, workers=args.workers, seed=args.seed,
+                        scheduler=args.scheduler)
+    print(f"design search done in {time.perf_counter() - t0:.1f} s; report: {report}")
+    return 0
+
+
+def cmd_sensitivity(args) -> int:
+    """Morris screening of the open parameters, then Sobol indices of the top few; a report."""
+    import time
+
+    from .design.sensitivity import load_sensitivity, run_sensitivity
+
+    spec = load_sensitivity(args.spec)
+    check_output_directory(args.out)
+    t0 = time.perf_counter()
+    result = run_sensitivity(spec, args.out, workers=args.workers, seed=args.seed,
+                             scheduler=args.scheduler)
+    print(f"sensitivity done in {time.perf_counter() - t0:.1f} s; top by the benefit's μ*: "
+          + ", ".join(result.top) + f"; report: {Path(args.out) / 'report.md'}")
+    return 0
+
+
 def cmd_export(args) -> int:
     from .campaign.store import Store
 
@@ -433,6 +472,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="fewbeam-calibration", metavar="DIR",
                    help="output directory, new or empty [fewbeam-calibration]")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser(
+        "design", help="search sonar layouts: which few beams, and what each extra one buys",
+        description="Search the layouts of a design spec (beam count, azimuths, widths, "
+                    "family, frequency) with Optuna's NSGA-II on the same paired maps for "
+                    "every candidate, minimising failures per 1000 and cost; re-evaluate the "
+                    "Pareto front beside the compared sonars on fresh maps; write "
+                    "DIR/report.md. A killed search resumes where it stopped when the same "
+                    "command is run again.")
+    p.add_argument("spec", metavar="SPEC.toml")
+    p.add_argument("--workers", type=_whole(1), default=os.cpu_count() or 1, metavar="K",
+                   help="local worker processes [all cores]")
+    p.add_argument("--seed", type=_whole(0), default=0,
+                   help="search seed: the sampler and the maps, ≥ 0 [0]")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed cluster (pip install \"fewbeam[dask]\")")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: databases, report, figures")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser(
+        "sensitivity", help="rank the paper's open parameters by their effect on its conclusion",
+        description="Screen every parameter of a sensitivity spec with Morris's elementary "
+                    "effects (SALib) on paired maps, then estimate Sobol indices with "
+                    "bootstrap intervals for the top few; write DIR/report.md, ranking.csv and "
+                    "the figures. A killed run resumes when the same command is run again.")
+    p.add_argument("spec", metavar="SPEC.toml")
+    p.add_argument("--workers", type=_whole(1), default=os.cpu_count() or 1, metavar="K",
+                   help="local worker processes [all cores]")
+    p.add_argument("--seed", type=_whole(0), default=0,
+                   help="seed of the samples and the maps, ≥ 0 [0]")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed cluster (pip install \"fewbeam[dask]\")")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: database, report, figures")
+    p.set_defaults(func=cmd_sensitivity)
 
     p = sub.add_parser("report", help="write DIR/report.md from a campaign database")
     p.add_argument("directory", metavar="DIR")

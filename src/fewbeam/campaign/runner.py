@@ -338,13 +338,17 @@ def _dask_client(scheduler, timeout_s: float):
         raise ConfigError(f"--scheduler {scheduler}: not a scheduler address ({err})") from None
 
 
-def _run_dask(tasks, client, store, bar) -> None:
+def _run_dask(tasks, client, store, bar, fn=None) -> None:
+    """Run ``fn(*task)`` (default :func:`run_batch`) for every task on a Dask client, storing
+    each result's rows as it arrives."""
     from dask.distributed import as_completed
+
+    fn = fn or run_batch
 
     window = max(4, 2 * sum(client.nthreads().values()))
     running = as_completed()
     for task in tasks:
-        running.add(client.submit(run_batch, *task, pure=False))
+        running.add(client.submit(fn, *task, pure=False))
         if running.count() >= window:
             break
     for future in running:
@@ -353,10 +357,13 @@ def _run_dask(tasks, client, store, bar) -> None:
         bar.update(len(rows))
         task = next(tasks, None)
         if task is not None:
-            running.add(client.submit(run_batch, *task, pure=False))
+            running.add(client.submit(fn, *task, pure=False))
 
 
-def _run_parallel(tasks, workers, store, bar) -> None:
+def _run_parallel(tasks, workers, store, bar, fn=None) -> None:
+    """Run ``fn(*task)`` (default :func:`run_batch`) for every task on ``workers`` local
+    processes, storing each result's rows as it arrives."""
+    fn = fn or run_batch
     context = get_context("spawn")
     env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     saved = {k: os.environ.get(k) for k in env}
@@ -371,7 +378,7 @@ def _run_parallel(tasks, workers, store, bar) -> None:
                     task = next(tasks, None)
                     if task is None:
                         break
-                    pending.add(pool.submit(run_batch, *task))
+                    pending.add(pool.submit(fn, *task))
                 if not pending:
                     break
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
