@@ -34,10 +34,11 @@ LAYERS = (
     ("episode",),
     ("plots",),
     ("campaign",),
+    ("design",),
     ("cli", "__main__"),
 )
 """fewbeam's layers, lowest first: acoustics ← sonar ← mapping ← avoidance ← onboard /
-episode ← campaign ← cli.  A module is named by its first component below ``fewbeam``
+episode ← campaign ← design ← cli.  A module is named by its first component below ``fewbeam``
 (``mapping.motion`` is in ``mapping``)."""
 
 

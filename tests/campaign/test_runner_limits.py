@@ -16,7 +16,7 @@ import pytest
 
 from fewbeam._config import ConfigError
 from fewbeam.campaign.experiments import load_experiment
-from fewbeam.campaign.runner import _batches, _Progress, run_campaign
+from fewbeam.campaign.runner import EpisodeProgress, _batches, run_campaign
 from fewbeam.campaign.store import Store
 
 ONE_SETTING = """
@@ -101,7 +101,7 @@ class _Clock:
 
 def test_progress_lines_appear_at_the_interval_when_not_on_a_terminal():
     clock, stream = _Clock(), io.StringIO()
-    bar = _Progress(1000, 200, mode="lines", every_s=10.0, stream=stream, clock=clock)
+    bar = EpisodeProgress(1000, 200, mode="lines", every_s=10.0, stream=stream, clock=clock)
     clock.now = 4.0
     bar.update(40)                               # before the interval: no line
     clock.now = 10.0

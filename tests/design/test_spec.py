@@ -109,9 +109,9 @@ def test_shared_settings_come_from_the_base_sonar():
 @pytest.mark.parametrize("width_deg, frequency_hz", [(10.0, 200e3), (20.0, 200e3),
                                                      (10.0, 400e3)])
 def test_aperture_of_a_circular_piston_matches_its_textbook_beam_width(width_deg, frequency_hz):
-    from fewbeam.design.spec import _shared_settings
+    from fewbeam.design.spec import shared_settings
 
-    sonar = load_sonar({**_shared_settings(load_sonar("three")), "name": "p",
+    sonar = load_sonar({**shared_settings(load_sonar("three")), "name": "p",
                         "frequency_hz": frequency_hz, "beams": [
         {"horizontal_width_deg": width_deg, "vertical_width_deg": width_deg,
          "width_level_db": 6.0206, "family": "piston"}]})

@@ -197,7 +197,7 @@ def run_campaign(experiments: list[Experiment], out: str | Path, *, runs: int | 
                    runs_option=runs_option)
     client, own_client = (None, False)
     if scheduler is not None:
-        client, own_client = _dask_client(scheduler, scheduler_timeout_s)
+        client, own_client = dask_client(scheduler, scheduler_timeout_s)
     try:
         store = Store(out)
         try:
@@ -214,16 +214,16 @@ def run_campaign(experiments: list[Experiment], out: str | Path, *, runs: int | 
                 warm_up()               # compile once here: the workers load the cache
             mode = ("off" if progress is False else "bar" if progress or sys.stderr.isatty()
                     else "lines")
-            with _Progress(total, stored, mode=mode, every_s=progress_every_s) as bar:
+            with EpisodeProgress(total, stored, mode=mode, every_s=progress_every_s) as bar:
                 if client is not None:
-                    _run_dask(tasks, client, store, bar)
+                    run_on_dask(tasks, client, store, bar)
                 elif workers == 1:
                     for task in tasks:
                         rows = run_batch(*task)
                         store.insert(rows)
                         bar.update(len(rows))
                 else:
-                    _run_parallel(tasks, workers, store, bar)
+                    run_on_processes(tasks, workers, store, bar)
         finally:
             store.close()
     finally:
@@ -250,7 +250,7 @@ def _batches(experiments, store: Store, runs, workers: int, seed: int,
                     yield (e.source, s.index, tuple(todo[k:k + size]), seed)
 
 
-class _Progress:
+class EpisodeProgress:
     """Progress on standard error: a tqdm bar on a terminal, else a line every ``every_s``."""
 
     def __init__(self, total: int, stored: int, *, mode: str, every_s: float,
@@ -321,7 +321,7 @@ def duration(seconds: float) -> str:
     return f"{seconds / (365.25 * 86400):.3g} years"
 
 
-def _dask_client(scheduler, timeout_s: float):
+def dask_client(scheduler, timeout_s: float):
     """(client, whether we own it): connect to a scheduler address, failing within timeout_s."""
     try:
         from dask.distributed import Client
@@ -338,7 +338,7 @@ def _dask_client(scheduler, timeout_s: float):
         raise ConfigError(f"--scheduler {scheduler}: not a scheduler address ({err})") from None
 
 
-def _run_dask(tasks, client, store, bar, fn=None) -> None:
+def run_on_dask(tasks, client, store, bar, fn=None) -> None:
     """Run ``fn(*task)`` (default :func:`run_batch`) for every task on a Dask client, storing
     each result's rows as it arrives."""
     from dask.distributed import as_completed
@@ -360,7 +360,7 @@ def _run_dask(tasks, client, store, bar, fn=None) -> None:
             running.add(client.submit(fn, *task, pure=False))
 
 
-def _run_parallel(tasks, workers, store, bar, fn=None) -> None:
+def run_on_processes(tasks, workers, store, bar, fn=None) -> None:
     """Run ``fn(*task)`` (default :func:`run_batch`) for every task on ``workers`` local
     processes, storing each result's rows as it arrives."""
     fn = fn or run_batch
@@ -387,7 +387,7 @@ def _run_parallel(tasks, workers, store, bar, fn=None) -> None:
                     store.insert(rows)
                     bar.update(len(rows))
         except BaseException:
-            _stop(pool)        # Ctrl-C or an error: do not wait for the batches in flight
+            stop_pool(pool)        # Ctrl-C or an error: do not wait for the batches in flight
             raise
         pool.shutdown(wait=True)
     finally:
@@ -398,7 +398,7 @@ def _run_parallel(tasks, workers, store, bar, fn=None) -> None:
                 os.environ[k] = v
 
 
-def _stop(pool: ProcessPoolExecutor) -> None:
+def stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel what is queued and end the workers now (they write nothing; a rerun redoes
     their batches).  Waiting for them, as leaving the executor's ``with`` does, could take a
     batch's time, or hang when only the driver received the interrupt."""
@@ -445,5 +445,6 @@ def _watch_parent(parent_pid: int) -> None:
     os._exit(1)
 
 
-__all__ = ["BASELINES", "campaign_config", "check_campaign", "die_with_parent", "episodes_in",
-           "run_batch", "run_campaign", "scenario_for", "streams"]
+__all__ = ["BASELINES", "EpisodeProgress", "campaign_config", "check_campaign", "dask_client",
+           "die_with_parent", "episodes_in", "run_batch", "run_campaign", "run_on_dask",
+           "run_on_processes", "scenario_for", "stop_pool", "streams"]

@@ -6,11 +6,12 @@ campaign.runner.streams` under the name ``NAME-search``).  Its objectives are
 its failures per 1000 maps (a collision or leaving the area) and its cost.
 
 **Optuna** proposes the layouts (``NSGAIISampler``, one generation of
-``population`` candidates at a time, ask-and-tell), with its trials in
-``DIR/study.sqlite``; the episodes are in ``DIR/design.sqlite``, a
-candidate's whole row set written at once.  Killed at any moment (``kill
--9``), the same command resumes and ends with the same front as a search
-that was never stopped:
+``population`` candidates at a time, ask-and-tell).  Its trials and the
+episodes are in ``DIR/design.sqlite`` (SQLite: a trial a row, written when it
+is proposed and when it is told; a candidate's whole row set of episodes at
+once), and Optuna works on an in-memory copy of the trials (:func:`load_study`
+says why).  Killed at any moment (``kill -9``), the same command resumes and
+ends with the same front as a search that was never stopped:
 
 * every proposal is a function of what is stored: the sampler of trial n is
   seeded by (seed, n), and a parameter drawn at random by (seed, n, its
@@ -44,12 +45,18 @@ import numpy as np
 
 from .. import __version__
 from .._config import ConfigError, check_output_directory
-from ..campaign.runner import _dask_client, _Progress, _run_dask, _stop, die_with_parent, streams
+from ..campaign.runner import (
+    EpisodeProgress,
+    dask_client,
+    die_with_parent,
+    run_on_dask,
+    stop_pool,
+    streams,
+)
 from ..sonar import load_sonar
 from .spec import DesignSpec, layout_key
 
 DB_NAME = "design.sqlite"
-STUDY_NAME = "fewbeam-design"
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS design (
@@ -326,7 +333,7 @@ def _suggest(trial, spec: DesignSpec) -> dict:
     return params
 
 
-class _Executor:
+class Executor:
     """Where candidates run: one pool of local processes for the whole search, this process,
     or a Dask client.  ``run(tasks, sink, fn)`` stores each ``fn(*task)`` as it arrives
     (``fn`` must be importable by name: the workers are spawned)."""
@@ -349,7 +356,7 @@ class _Executor:
 
         fn = fn or evaluate_layout
         if self.client is not None:
-            _run_dask(iter(tasks), self.client, sink, _NoBar(), fn=fn)
+            run_on_dask(iter(tasks), self.client, sink, _NoBar(), fn=fn)
         elif self.pool is None:
             for task in tasks:
                 sink.insert(fn(*task))
@@ -363,7 +370,7 @@ class _Executor:
     def close(self, *, failed: bool = False) -> None:
         if self.pool is not None:
             if failed:
-                _stop(self.pool)
+                stop_pool(self.pool)
             else:
                 self.pool.shutdown(wait=True)
 
@@ -405,14 +412,13 @@ could be built (a space of mostly inseparable beams); the report says so."""
 def run_search(spec: DesignSpec, out, *, workers: int = 1, seed: int = 0, scheduler=None,
                progress: bool | None = None, scheduler_timeout_s: float = 5.0) -> SearchResult:
     """Run (or resume) the search of ``spec`` into ``out``; the front on the search's maps."""
-    import optuna
     from optuna.trial import TrialState
 
     check_design(spec, out, workers=workers, seed=seed)
     t0 = time.perf_counter()
     client, own = (None, False)
     if scheduler is not None:
-        client, own = _dask_client(scheduler, scheduler_timeout_s)
+        client, own = dask_client(scheduler, scheduler_timeout_s)
     directory = Path(out)
     store = DesignStore(directory)
     executor = None
@@ -434,28 +440,28 @@ def run_search(spec: DesignSpec, out, *, workers: int = 1, seed: int = 0, schedu
         study = load_study(directory, sampler=seeded_sampler(seed, spec.population,
                                                             spec.space.parameters()))
         _warm_up(spec, client)
-        executor = _Executor(workers, client)
+        executor = Executor(workers, client)
         mode = ("off" if progress is False else "bar" if progress or _isatty() else "lines")
         generations = math.ceil(spec.candidates / spec.population)
         total = (generations * spec.population + len(spec.compare)) * spec.maps  # an estimate
-        with _Progress(total, store.episodes(), mode=mode, every_s=10.0) as bar:
+        with EpisodeProgress(total, store.episodes(), mode=mode, every_s=10.0) as bar:
             waiting: dict[str, list] = {}
 
-            def tell(trial, table) -> None:
+            def tell(number: int, table) -> None:
                 key = key_of(table)
                 if store.invalid(key) is not None:
-                    study.tell(trial, state=TrialState.FAIL)
-                    store.tell(trial.number, TrialState.FAIL)
+                    study.tell(number, state=TrialState.FAIL)
+                    store.tell(number, TrialState.FAIL)
                     return
                 values = [store.evaluation(key).failures_per_1000,
                           spec.cost_of(built(table)[1])]
-                study.tell(trial, values)
-                store.tell(trial.number, TrialState.COMPLETE, values)
+                study.tell(number, values)
+                store.tell(number, TrialState.COMPLETE, values)
 
             def stored(rows) -> None:          # a candidate's rows are in: tell its trials
                 for key, *_ in rows:
-                    for trial, table in waiting.pop(key, []):
-                        tell(trial, table)
+                    for number, table in waiting.pop(key, []):
+                        tell(number, table)
 
             sink = _Counting(store, bar, then=stored)
 
@@ -471,7 +477,7 @@ def run_search(spec: DesignSpec, out, *, workers: int = 1, seed: int = 0, schedu
                 todo.sort(key=lambda task: -len(task[2]["beams"]))
                 executor.run(todo, sink)
 
-            baselines = {s.name: _table_of(src) for s, src in
+            baselines = {s.name: sonar_table(src) for s, src in
                          zip(spec.compare, spec.compare_source, strict=True)}
             evaluate(list(baselines.values()))
             limit = MAX_TRIALS_PER_CANDIDATE * spec.candidates
@@ -483,20 +489,19 @@ def run_search(spec: DesignSpec, out, *, workers: int = 1, seed: int = 0, schedu
                 if not running and (len(complete) >= spec.candidates or len(trials) >= limit):
                     break
                 # A generation is asked whole before any of it runs, also after a restart: a
-                # trial stored as running is taken up again with its stored parameters.
-                batch = [(optuna.trial.Trial(study, t._trial_id), spec.layout(t.params))
-                         for t in running]
+                # trial stored as running (stored with all its parameters) is taken up again.
+                batch = [(t.number, spec.layout(t.params)) for t in running]
                 while (len(trials) + len(batch) - len(running)) % spec.population or not batch:
                     trial = study.ask()
                     table = spec.layout(_suggest(trial, spec))
                     trial.set_user_attr("layout", key_of(table))
-                    store.add_trial(study._storage.get_trial(trial._trial_id))
-                    batch.append((trial, table))
-                for trial, table in batch:
+                    store.add_trial(study.get_trials(deepcopy=False)[trial.number])
+                    batch.append((trial.number, table))
+                for number, table in batch:
                     if store.done(key_of(table), spec.maps):
-                        tell(trial, table)
+                        tell(number, table)
                     else:
-                        waiting.setdefault(key_of(table), []).append((trial, table))
+                        waiting.setdefault(key_of(table), []).append((number, table))
                 evaluate([table for _, table in batch])
                 assert not waiting, "every candidate of a generation is evaluated"
         executor.close()
@@ -568,7 +573,7 @@ class _NoBar:
         pass
 
 
-def _table_of(source) -> dict:
+def sonar_table(source) -> dict:
     """The sonar table (JSON-able) of a ``compare`` entry: a preset's or a file's own TOML, or
     the table given, so that the sonar built from it is the very same."""
     from importlib import resources
@@ -616,5 +621,6 @@ def _warm_up(spec: DesignSpec, client) -> None:
                         np.random.default_rng(1))
 
 
-__all__ = ["DB_NAME", "DesignStore", "Evaluation", "SearchResult", "check_design",
-           "evaluate_layout", "load_study", "pareto_front", "run_search", "seeded_sampler"]
+__all__ = ["DB_NAME", "DesignStore", "Evaluation", "Executor", "SearchResult", "check_design",
+           "evaluate_layout", "load_study", "pareto_front", "run_search", "seeded_sampler",
+           "sonar_table"]

@@ -49,9 +49,9 @@ import numpy as np
 from .. import __version__
 from .._config import ConfigError, check_output_directory, load_toml
 from ..campaign.experiments import SECTIONS, build_settings
-from ..campaign.runner import _dask_client, _Progress, streams
+from ..campaign.runner import EpisodeProgress, dask_client, streams
 from ..sonar import load_sonar
-from .search import _Executor, _table_of
+from .search import Executor, sonar_table
 
 SONAR_KEYS = ("ping_interval_s", "pulse_length_s", "source_level_db", "design_pfa",
               "design_pd", "frequency_hz")
@@ -191,7 +191,7 @@ def _build(data: dict, *, where: str) -> SensitivitySpec:
     base = {key: data[key] for key in SECTIONS if key in data}
     build_settings(base, where=where)
     spec = SensitivitySpec(name, str(data.get("description", "")), maps,
-                           tuple(_table_of(s) for s in sonar_specs), names, trajectories,
+                           tuple(sonar_table(s) for s in sonar_specs), names, trajectories,
                            levels, top, n, tuple(parameters), base,
                            json.loads(json.dumps(data, sort_keys=True, default=str)), where)
     for corner, pick in (("low", 1), ("high", 2)):          # every bound must be buildable
@@ -367,7 +367,7 @@ def run_sensitivity(spec: SensitivitySpec, out, *, workers: int = 1, seed: int =
     directory = Path(out)
     client, own = (None, False)
     if scheduler is not None:
-        client, own = _dask_client(scheduler, 5.0)
+        client, own = dask_client(scheduler, 5.0)
     store = _Store(directory)
     executor = None
     try:
@@ -376,14 +376,14 @@ def run_sensitivity(spec: SensitivitySpec, out, *, workers: int = 1, seed: int =
             from ..episode import warm_up
 
             warm_up()
-        executor = _Executor(workers, client)
+        executor = Executor(workers, client)
         problem = spec.problem()
         xm = morris_sample.sample(problem, spec.trajectories, num_levels=spec.levels, seed=seed)
         sobol_n = spec.sobol_samples * (spec.top + 2)
         total = (len(xm) + sobol_n) * spec.maps * len(spec.names)
         mode = ("off" if progress is False else "bar" if progress
                 else "bar" if _isatty() else "lines")
-        with _Progress(total, store.episodes(), mode=mode, every_s=10.0) as bar:
+        with EpisodeProgress(total, store.episodes(), mode=mode, every_s=10.0) as bar:
             sink = _Sink(store, bar)
 
             def run(stage: str, x: np.ndarray, names: list[str]) -> dict:

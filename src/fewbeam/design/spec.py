@@ -166,7 +166,7 @@ class Space:
                               "horizontal_width_deg": h, "vertical_width_deg": v,
                               "width_level_db": level, "family": family})
         beams.sort(key=lambda b: -b["azimuth_deg"])          # port to starboard
-        table = _shared_settings(base)
+        table = shared_settings(base)
         table["frequency_hz"] = 1e3 * get("frequency_khz", self.frequency)
         table["beams"] = beams
         return table
@@ -229,20 +229,20 @@ def aperture_cm2(sonar: Sonar, environment) -> float:
 
 def layout_key(sonar: Sonar) -> str:
     """A short name of a layout that is the same for equal layouts whatever they are called."""
-    text = repr(Sonar(**{**_fields(sonar), "name": ""}))
+    text = repr(Sonar(**{**sonar_fields(sonar), "name": ""}))
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-def _fields(sonar: Sonar) -> dict:
+def sonar_fields(sonar: Sonar) -> dict:
     import dataclasses
 
     return {f.name: getattr(sonar, f.name) for f in dataclasses.fields(sonar) if f.init}
 
 
-def _shared_settings(base: Sonar) -> dict:
+def shared_settings(base: Sonar) -> dict:
     """The transmit/receive settings of ``base`` as a sonar table, without its beams."""
     out = {}
-    for key, value in _fields(base).items():
+    for key, value in sonar_fields(base).items():
         if key in ("beams", "name") or value is None:
             continue
         out[key] = value
@@ -384,4 +384,4 @@ def _build(data: dict, *, where: str) -> DesignSpec:
 
 
 __all__ = ["COSTS", "MAX_BEAMS", "DesignSpec", "Space", "Span", "aperture_cm2", "layout_key",
-           "load_design"]
+           "load_design", "shared_settings", "sonar_fields"]
