@@ -126,3 +126,12 @@ def test_pareto_front_keeps_the_first_of_equal_points():
     points = [("x", {}, 2.0, E("x", 10, 1, 0, 0)), ("y", {}, 2.0, E("y", 10, 1, 0, 0)),
               ("z", {}, 1.0, E("z", 10, 3, 1, 0))]
     assert [p[0] for p in pareto_front(points)] == ["z", "x"]
+
+
+def test_a_dask_local_cluster_gives_the_same_trials(uninterrupted, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    out, _ = uninterrupted
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        run_search(load_design(SPEC), tmp_path / "d", scheduler=cluster, progress=False)
+    assert trials(tmp_path / "d") == trials(out)

@@ -106,3 +106,26 @@ def test_a_tiny_run_ranks_every_parameter_and_resumes(tmp_path):
     np.testing.assert_array_equal(again.morris[benefit]["mu_star"], r.morris[benefit]["mu_star"])
     with pytest.raises(ConfigError, match="another seed"):
         run_sensitivity(load_sensitivity(TINY), out, seed=1, progress=False)
+
+
+def test_a_point_that_blinds_the_sonar_runs_the_vehicle_without_avoidance():
+    from fewbeam.campaign.runner import streams
+    from fewbeam.design.sensitivity import evaluate_point
+    from fewbeam.episode import run_episode
+    from fewbeam.scenario import Scenario
+
+    s = load_sensitivity({**TINY, "parameters": {
+        "environment.depth_m": [10.0, 70.0], "beams.centre_vertical_width_deg": [5.0, 20.0]}})
+    sections, tables = s.point({"environment.depth_m": 10.0, "sonar.design_pfa": 1e-4,
+                                "beams.centre_vertical_width_deg": 20.0})
+    setting = build_settings(sections, where="t")[0]
+    with pytest.raises(ValueError, match="no beam can detect"):
+        Scenario.build(load_sonar(tables[0]), world=setting.world, truth=setting.truth,
+                       estimate=setting.estimate)
+    [(_, _, name, rows)] = evaluate_point("morris", 0, sections, tables[0], s.name, 3, 0)
+    assert name == "single" and all(blind == 1 for _, _, blind in rows)
+    sc = Scenario.build(load_sonar("single"), world=setting.world)
+    for map_id, outcome, _ in rows:
+        map_rng, sensor, motion = streams(0, f"{s.name}-sensitivity", map_id)
+        r = run_episode(sc, sc.policy("never-avoid"), sc.obstacles(map_rng), sensor, motion)
+        assert r.outcome.value == outcome

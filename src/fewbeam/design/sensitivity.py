@@ -210,28 +210,36 @@ def _build(data: dict, *, where: str) -> SensitivitySpec:
 
 def evaluate_point(stage: str, index: int, sections: dict, table: dict, name: str, maps: int,
                    seed: int) -> list:
-    """One sonar at one sample point on the paired maps: ``[(stage, index, sonar, rows)]``.
+    """One sonar at one sample point on the paired maps: ``[(stage, index, sonar, rows)]``,
+    a row (map, outcome, blind) per map.
 
-    A point whose scenario cannot be built (a sonar that detects nothing at the
-    design range there, say) counts every map as a failure of that sonar, with the
-    reason as its outcome: a choice that makes the sonar useless is the worst case.
+    Where the sonar's grid cannot be built — no beam detects the design target at
+    the design range there (a wide vertical beam near the surface, say), or two
+    beams' sectors cannot be separated — the vehicle runs without avoidance
+    (``never-avoid``, whose episode depends only on the world, the vehicle and
+    the map), what a vehicle whose sonar is unusable there would do; its rows
+    say ``blind``.
     """
     from ..episode import run_episode
     from ..scenario import Scenario
 
     sonar = load_sonar(table)
+    s = build_settings(sections, where=name)[0]
+    blind = 0
     try:
-        s = build_settings(sections, where=name)[0]
         sc = Scenario.build(sonar, world=s.world, truth=s.truth, estimate=s.estimate,
                             vehicle=s.vehicle, avoidance=s.avoidance)
         policy = sc.policy("auto")
-    except ValueError as err:
-        return [(stage, index, sonar.name, [(m, f"invalid: {err}") for m in range(maps)])]
+    except ValueError:
+        blind = 1
+        sc = Scenario.build(load_sonar("single"), world=s.world, vehicle=s.vehicle,
+                            avoidance=s.avoidance)
+        policy = sc.policy("never-avoid")
     rows = []
     for map_id in range(maps):
         map_rng, sensor, motion = streams(seed, f"{name}-sensitivity", map_id)
-        rows.append((map_id, run_episode(sc, policy, sc.obstacles(map_rng), sensor,
-                                         motion).outcome.value))
+        outcome = run_episode(sc, policy, sc.obstacles(map_rng), sensor, motion).outcome
+        rows.append((map_id, outcome.value, blind))
     return [(stage, index, sonar.name, rows)]
 
 
@@ -243,7 +251,7 @@ CREATE TABLE IF NOT EXISTS sensitivity (
     seed INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS episodes (
     stage TEXT NOT NULL, point INTEGER NOT NULL, sonar TEXT NOT NULL, map_id INTEGER NOT NULL,
-    outcome TEXT NOT NULL, PRIMARY KEY (stage, point, sonar, map_id));
+    outcome TEXT NOT NULL, blind INTEGER NOT NULL, PRIMARY KEY (stage, point, sonar, map_id));
 """
 
 
@@ -269,8 +277,8 @@ class _Store:
         with self.connection:
             for stage, index, sonar, episodes in rows:
                 self.connection.executemany(
-                    "INSERT OR IGNORE INTO episodes VALUES (?, ?, ?, ?, ?)",
-                    [(stage, index, sonar, m, o) for m, o in episodes])
+                    "INSERT OR IGNORE INTO episodes VALUES (?, ?, ?, ?, ?, ?)",
+                    [(stage, index, sonar, m, o, b) for m, o, b in episodes])
 
     def done(self, stage: str, index: int, sonar: str, maps: int) -> bool:
         return self.connection.execute(
@@ -278,17 +286,16 @@ class _Store:
             (stage, index, sonar)).fetchone()[0] >= maps
 
     def failures(self, stage: str) -> dict:
-        """{(point, sonar): (failures, maps)}; an invalid point's maps count as failures."""
+        """{(point, sonar): (failures, maps)}: collisions and departures from the area."""
         rows = self.connection.execute(
-            "SELECT point, sonar, SUM(outcome IN ('collision', 'left_area') "
-            "OR outcome LIKE 'invalid:%'), COUNT(*) FROM episodes WHERE stage = ? "
-            "GROUP BY point, sonar", (stage,)).fetchall()
+            "SELECT point, sonar, SUM(outcome IN ('collision', 'left_area')), COUNT(*) "
+            "FROM episodes WHERE stage = ? GROUP BY point, sonar", (stage,)).fetchall()
         return {(p, s): (int(f), int(n)) for p, s, f, n in rows}
 
     def invalid_points(self, stage: str) -> int:
         return int(self.connection.execute(
-            "SELECT COUNT(DISTINCT point) FROM episodes WHERE stage = ? AND outcome LIKE "
-            "'invalid:%'", (stage,)).fetchone()[0])
+            "SELECT COUNT(DISTINCT point) FROM episodes WHERE stage = ? AND blind = 1",
+            (stage,)).fetchone()[0])
 
     def episodes(self) -> int:
         return int(self.connection.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
@@ -469,8 +476,10 @@ def write_sensitivity_report(spec: SensitivitySpec, result: SensitivityResult, p
              f"(`{spec.name}-sensitivity`). Morris: {spec.trajectories} trajectories, "
              f"{spec.levels} levels, {result.points[0]} points; Sobol: the top {spec.top} by "
              f"the benefit's μ*, N = {spec.sobol_samples}, {result.points[1]} points, the others "
-             f"at the base setting. Points whose scenario could not be built (counted as "
-             f"failures on every map): {result.invalid[0]} and {result.invalid[1]}. "
+             f"at the base setting. Points at which a sonar's grid could not be built (no beam "
+             f"detects the design target at the design range, or two beams' sectors cannot be "
+             f"separated), where that sonar's vehicle runs without avoidance: "
+             f"{result.invalid[0]} and {result.invalid[1]}. "
              f"{result.elapsed_s:.0f} s.", "",
              f"**The benefit** is {spec.names[0]}'s failures per 1000 less "
              f"{spec.names[1]}'s (a collision or leaving the area): the paper's conclusion. "
