@@ -1,4 +1,8 @@
-"""`fewbeam design` end to end on a tiny spec: the search, the fresh maps, the report."""
+"""`fewbeam design` end to end on a tiny spec: the search, the fresh maps, the report.
+
+(src/fewbeam/design/report.py; named apart from tests/campaign/test_report.py, since pytest
+needs basenames unique across tests/.)
+"""
 
 from __future__ import annotations
 
