@@ -259,11 +259,15 @@ def extra_beam_steps(picks: list[Pick], fresh: Fresh) -> list[str]:
                    f"{1000 * ca.failures / ca.episodes:.1f} → "
                    f"{1000 * cb.failures / cb.episodes:.1f} failures per 1000 on the fresh maps, "
                    f"{change} ({significant}: McNemar p = {test.p_value:.2g}; "
-                   f"{test.only_first} maps where only the {b}-beam layout failed, "
+                   f"{_maps(test.only_first)} where only the {b}-beam layout failed, "
                    f"{test.only_second} where only the {a}-beam one did).")
     if not out:
         out.append("* Only one beam count was re-run: nothing to compare.")
     return out
+
+
+def _maps(n: int) -> str:
+    return f"{n} map{'' if n == 1 else 's'}"
 
 
 def verdict_lines(picks: list[Pick], fresh: Fresh, reference: str) -> list[str]:
