@@ -473,6 +473,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory, new or empty [fewbeam-calibration]")
     p.set_defaults(func=cmd_calibrate)
 
+    def spec_options(p, *, seed: str):
+        """The arguments of the commands that read a spec: design and sensitivity."""
+        p.add_argument("spec", metavar="SPEC.toml")
+        p.add_argument("--workers", type=_whole(1), default=os.cpu_count() or 1, metavar="K",
+                       help="local worker processes [all cores]")
+        p.add_argument("--seed", type=_whole(0), default=0, help=seed)
+        p.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on a Dask distributed cluster (pip install \"fewbeam[dask]\")")
+        p.add_argument("--out", required=True, metavar="DIR",
+                       help="output directory: databases, report, figures")
+
     p = sub.add_parser(
         "design", help="search sonar layouts: which few beams, and what each extra one buys",
         description="Search the layouts of a design spec (beam count, azimuths, widths, "
@@ -481,15 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "Pareto front beside the compared sonars on fresh maps; write "
                     "DIR/report.md. A killed search resumes where it stopped when the same "
                     "command is run again.")
-    p.add_argument("spec", metavar="SPEC.toml")
-    p.add_argument("--workers", type=_whole(1), default=os.cpu_count() or 1, metavar="K",
-                   help="local worker processes [all cores]")
-    p.add_argument("--seed", type=_whole(0), default=0,
-                   help="search seed: the sampler and the maps, ≥ 0 [0]")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on a Dask distributed cluster (pip install \"fewbeam[dask]\")")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="output directory: databases, report, figures")
+    spec_options(p, seed="search seed: the sampler and the maps, ≥ 0 [0]")
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser(
@@ -498,15 +501,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "effects (SALib) on paired maps, then estimate Sobol indices with "
                     "bootstrap intervals for the top few; write DIR/report.md, ranking.csv and "
                     "the figures. A killed run resumes when the same command is run again.")
-    p.add_argument("spec", metavar="SPEC.toml")
-    p.add_argument("--workers", type=_whole(1), default=os.cpu_count() or 1, metavar="K",
-                   help="local worker processes [all cores]")
-    p.add_argument("--seed", type=_whole(0), default=0,
-                   help="seed of the samples and the maps, ≥ 0 [0]")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on a Dask distributed cluster (pip install \"fewbeam[dask]\")")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="output directory: database, report, figures")
+    spec_options(p, seed="seed of the samples and the maps, ≥ 0 [0]")
     p.set_defaults(func=cmd_sensitivity)
 
     p = sub.add_parser("report", help="write DIR/report.md from a campaign database")

@@ -129,3 +129,15 @@ def test_a_point_that_blinds_the_sonar_runs_the_vehicle_without_avoidance():
         map_rng, sensor, motion = streams(0, f"{s.name}-sensitivity", map_id)
         r = run_episode(sc, sc.policy("never-avoid"), sc.obstacles(map_rng), sensor, motion)
         assert r.outcome.value == outcome
+
+
+def test_the_command_refuses_a_bad_spec_with_status_2_naming_the_key(tmp_path, capsys):
+    from fewbeam.cli import main
+
+    spec = tmp_path / "bad.toml"
+    spec.write_text('name = "x"\n[parameters]\n"environment.depth_m" = [80.0, 20.0]\n'
+                    '"sonar.ping_interval_s" = [0.3, 1.0]\n')
+    assert main(["sensitivity", str(spec), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "environment.depth_m" in err and "inverted" in err
+    assert not (tmp_path / "o").exists()
