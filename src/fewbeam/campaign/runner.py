@@ -212,9 +212,8 @@ def run_campaign(experiments: list[Experiment], out: str | Path, *, runs: int | 
             tasks = _batches(experiments, store, runs, workers, seed, batch_size)
             if client is None and stored < total:
                 warm_up()               # compile once here: the workers load the cache
-            mode = ("off" if progress is False else "bar" if progress or sys.stderr.isatty()
-                    else "lines")
-            with EpisodeProgress(total, stored, mode=mode, every_s=progress_every_s) as bar:
+            with EpisodeProgress(total, stored, mode=progress_mode(progress),
+                                 every_s=progress_every_s) as bar:
                 if client is not None:
                     run_on_dask(tasks, client, store, bar)
                 elif workers == 1:
@@ -248,6 +247,14 @@ def _batches(experiments, store: Store, runs, workers: int, seed: int,
                 todo = [m for m in range(start, stop) if m not in done]
                 for k in range(0, len(todo), size):
                     yield (e.source, s.index, tuple(todo[k:k + size]), seed)
+
+
+def progress_mode(progress: bool | None) -> str:
+    """How :class:`EpisodeProgress` shows: ``progress`` None gives a bar on a terminal and
+    lines otherwise; True always the bar; False nothing."""
+    if progress is False:
+        return "off"
+    return "bar" if progress or sys.stderr.isatty() else "lines"
 
 
 class EpisodeProgress:
@@ -446,5 +453,5 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 __all__ = ["BASELINES", "EpisodeProgress", "campaign_config", "check_campaign", "dask_client",
-           "die_with_parent", "episodes_in", "run_batch", "run_campaign", "run_on_dask",
-           "run_on_processes", "scenario_for", "stop_pool", "streams"]
+           "die_with_parent", "episodes_in", "progress_mode", "run_batch", "run_campaign",
+           "run_on_dask", "run_on_processes", "scenario_for", "stop_pool", "streams"]

@@ -49,6 +49,7 @@ from ..campaign.runner import (
     EpisodeProgress,
     dask_client,
     die_with_parent,
+    progress_mode,
     run_on_dask,
     stop_pool,
     streams,
@@ -109,6 +110,21 @@ class Evaluation:
         return 1000.0 * self.failures / self.maps
 
 
+def bind_record(connection, table: str, spec: dict, seed: int, *, where, what: str) -> None:
+    """Store (spec, version, seed) in ``table``'s one row, or refuse a database that holds
+    another spec or seed: a rerun resumes only the same work."""
+    text = json.dumps(spec, sort_keys=True)
+    row = connection.execute(f"SELECT spec, seed FROM {table}").fetchone()
+    if row is None:
+        with connection:
+            connection.execute(f"INSERT INTO {table} VALUES (1, ?, ?, ?)",
+                               (text, __version__, seed))
+    elif row[0] != text or row[1] != seed:
+        raise ConfigError(f"--out {where}: holds {what} of another "
+                          f"{'seed' if row[0] == text else 'spec'} (stored seed {row[1]}); give "
+                          "a new directory, or the same spec and seed to resume")
+
+
 class DesignStore:
     """``DIR/design.sqlite``: the layouts met and their episodes on the search's maps."""
 
@@ -123,18 +139,8 @@ class DesignStore:
 
     def bind(self, spec: dict, *, seed: int) -> None:
         """Record what the search is; refuse a directory that holds another search."""
-        text = json.dumps(spec, sort_keys=True)
-        row = self.connection.execute("SELECT spec, seed FROM design").fetchone()
-        if row is None:
-            with self.connection:
-                self.connection.execute("INSERT INTO design VALUES (1, ?, ?, ?)",
-                                        (text, __version__, seed))
-            return
-        if row[0] != text or row[1] != seed:
-            what = "seed" if row[0] == text else "spec"
-            raise ConfigError(f"--out {self.path.parent}: holds a design search of another "
-                              f"{what} (stored seed {row[1]}); give a new directory, or the "
-                              "same spec and seed to resume")
+        bind_record(self.connection, "design", spec, seed, where=self.path.parent,
+                    what="a design search")
 
     def insert(self, rows: list[tuple]) -> None:
         """One candidate's result: (key, sonar repr, invalid reason or None, episode rows)."""
@@ -441,10 +447,10 @@ def run_search(spec: DesignSpec, out, *, workers: int = 1, seed: int = 0, schedu
                                                             spec.space.parameters()))
         _warm_up(spec, client)
         executor = Executor(workers, client)
-        mode = ("off" if progress is False else "bar" if progress or _isatty() else "lines")
         generations = math.ceil(spec.candidates / spec.population)
         total = (generations * spec.population + len(spec.compare)) * spec.maps  # an estimate
-        with EpisodeProgress(total, store.episodes(), mode=mode, every_s=10.0) as bar:
+        with EpisodeProgress(total, store.episodes(), mode=progress_mode(progress),
+                             every_s=10.0) as bar:
             waiting: dict[str, list] = {}
 
             def tell(number: int, table) -> None:
@@ -463,7 +469,7 @@ def run_search(spec: DesignSpec, out, *, workers: int = 1, seed: int = 0, schedu
                     for number, table in waiting.pop(key, []):
                         tell(number, table)
 
-            sink = _Counting(store, bar, then=stored)
+            sink = EpisodeSink(store, bar, then=stored)
 
             def evaluate(tables: list[dict]) -> None:
                 todo, seen = [], set()
@@ -554,7 +560,7 @@ def pareto_front(points: list) -> list:
     return front
 
 
-class _Counting:
+class EpisodeSink:
     """The store, and the progress counted in episodes as each candidate's rows arrive;
     ``then(rows)`` after they are stored."""
 
@@ -590,12 +596,6 @@ def sonar_table(source) -> dict:
     return load_toml(source)
 
 
-def _isatty() -> bool:
-    import sys
-
-    return sys.stderr.isatty()
-
-
 def _warm_up(spec: DesignSpec, client) -> None:
     """Compile (or load) the loop and the LLR kinds the space's beam counts use, here, before
     the workers start, so that they load the on-disk cache instead of compiling it each."""
@@ -621,6 +621,6 @@ def _warm_up(spec: DesignSpec, client) -> None:
                         np.random.default_rng(1))
 
 
-__all__ = ["DB_NAME", "DesignStore", "Evaluation", "Executor", "SearchResult", "check_design",
-           "evaluate_layout", "load_study", "pareto_front", "run_search", "seeded_sampler",
-           "sonar_table"]
+__all__ = ["DB_NAME", "DesignStore", "EpisodeSink", "Evaluation", "Executor", "SearchResult",
+           "bind_record", "check_design", "evaluate_layout", "load_study", "pareto_front",
+           "run_search", "seeded_sampler", "sonar_table"]

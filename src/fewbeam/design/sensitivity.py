@@ -46,12 +46,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
 from .._config import ConfigError, check_output_directory, load_toml
 from ..campaign.experiments import SECTIONS, build_settings
-from ..campaign.runner import EpisodeProgress, dask_client, streams
+from ..campaign.runner import EpisodeProgress, dask_client, progress_mode, streams
 from ..sonar import load_sonar
-from .search import Executor, sonar_table
+from .search import EpisodeSink, Executor, bind_record, sonar_table
+from .spec import whole_number
 
 SONAR_KEYS = ("ping_interval_s", "pulse_length_s", "source_level_db", "design_pfa",
               "design_pd", "frequency_hz")
@@ -126,12 +126,6 @@ def load_sensitivity(spec: str | Path | dict) -> SensitivitySpec:
     return _build(load_toml(spec), where=str(spec))
 
 
-def _whole(where, key, value, low):
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f"{where}: {key} = {value!r}: expected a whole number ≥ {low}")
-    return value
-
-
 def _build(data: dict, *, where: str) -> SensitivitySpec:
     unknown = set(data) - _TOP_KEYS
     if unknown:
@@ -140,13 +134,13 @@ def _build(data: dict, *, where: str) -> SensitivitySpec:
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{where}: 'name' must be a non-empty string")
-    maps = _whole(where, "maps", data.get("maps", 100), 1)
-    trajectories = _whole(where, "trajectories", data.get("trajectories", 10), 2)
-    levels = _whole(where, "levels", data.get("levels", 4), 2)
+    maps = whole_number(where, "maps", data.get("maps", 100), 1)
+    trajectories = whole_number(where, "trajectories", data.get("trajectories", 10), 2)
+    levels = whole_number(where, "levels", data.get("levels", 4), 2)
     if levels % 2:
         raise ConfigError(f"{where}: levels = {levels}: Morris's grid needs an even number")
-    top = _whole(where, "top", data["top"], 1) if "top" in data else None
-    n = _whole(where, "sobol_samples", data.get("sobol_samples", 32), 2)
+    top = whole_number(where, "top", data["top"], 1) if "top" in data else None
+    n = whole_number(where, "sobol_samples", data.get("sobol_samples", 32), 2)
     if n & (n - 1):
         raise ConfigError(f"{where}: sobol_samples = {n}: expected a power of 2 (Sobol' "
                           "sequences are balanced only there)")
@@ -262,16 +256,8 @@ class _Store:
         self.connection.executescript(_SCHEMA)
 
     def bind(self, spec: dict, seed: int, where: Path) -> None:
-        text = json.dumps(spec, sort_keys=True)
-        row = self.connection.execute("SELECT spec, seed FROM sensitivity").fetchone()
-        if row is None:
-            with self.connection:
-                self.connection.execute("INSERT INTO sensitivity VALUES (1, ?, ?, ?)",
-                                        (text, __version__, seed))
-        elif row[0] != text or row[1] != seed:
-            raise ConfigError(f"--out {where}: holds a sensitivity run of another "
-                              f"{'seed' if row[0] == text else 'spec'}; give a new directory, "
-                              "or the same spec and seed to resume")
+        bind_record(self.connection, "sensitivity", spec, seed, where=where,
+                    what="a sensitivity run")
 
     def insert(self, rows) -> None:
         with self.connection:
@@ -302,15 +288,6 @@ class _Store:
 
     def close(self) -> None:
         self.connection.close()
-
-
-class _Sink:
-    def __init__(self, store, bar):
-        self.store, self.bar = store, bar
-
-    def insert(self, rows) -> None:
-        self.store.insert(rows)
-        self.bar.update(sum(len(r[3]) for r in rows))
 
 
 # ----------------------------------------------------------------------- the analysis
@@ -388,10 +365,9 @@ def run_sensitivity(spec: SensitivitySpec, out, *, workers: int = 1, seed: int =
         xm = morris_sample.sample(problem, spec.trajectories, num_levels=spec.levels, seed=seed)
         sobol_n = spec.sobol_samples * (spec.top + 2)
         total = (len(xm) + sobol_n) * spec.maps * len(spec.names)
-        mode = ("off" if progress is False else "bar" if progress
-                else "bar" if _isatty() else "lines")
-        with EpisodeProgress(total, store.episodes(), mode=mode, every_s=10.0) as bar:
-            sink = _Sink(store, bar)
+        with EpisodeProgress(total, store.episodes(), mode=progress_mode(progress),
+                             every_s=10.0) as bar:
+            sink = EpisodeSink(store, bar)
 
             def run(stage: str, x: np.ndarray, names: list[str]) -> dict:
                 tasks = []
@@ -447,12 +423,6 @@ def _sobol(sobol_analyze, problem: dict, y: np.ndarray, seed: int) -> dict:
         return {"S1": nan, "S1_conf": nan, "ST": nan, "ST_conf": nan}
     return sobol_analyze.analyze(problem, y, calc_second_order=False, num_resamples=1000,
                                  conf_level=0.95, seed=seed)
-
-
-def _isatty() -> bool:
-    import sys
-
-    return sys.stderr.isatty()
 
 
 def write_sensitivity_report(spec: SensitivitySpec, result: SensitivityResult, problem_top,

@@ -257,7 +257,8 @@ def load_design(spec: str | Path | dict) -> DesignSpec:
     return _build(load_toml(spec), where=str(spec))
 
 
-def _whole(where: str, key: str, value, low: int) -> int:
+def whole_number(where: str, key: str, value, low: int) -> int:
+    """``value`` if it is a whole number ≥ ``low``; otherwise refused, naming ``key``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ConfigError(f"{where}: {key} = {value!r}: expected a whole number ≥ {low}")
     return value
@@ -306,11 +307,11 @@ def _space(where: str, data) -> Space:
         if len(beams) != 2:
             raise ConfigError(f"{where}: space.beams = {beams!r}: expected a whole number or "
                               "[low, high]")
-        low, high = (_whole(where, "space.beams", b, 1) for b in beams)
+        low, high = (whole_number(where, "space.beams", b, 1) for b in beams)
         if low > high:
             raise ConfigError(f"{where}: space.beams = {beams!r}: inverted bounds (low > high)")
     else:
-        low = high = _whole(where, "space.beams", beams, 1)
+        low = high = whole_number(where, "space.beams", beams, 1)
     if high > MAX_BEAMS:
         raise ConfigError(f"{where}: space.beams = {beams!r}: at most {MAX_BEAMS} beams")
     families = space["family"]
@@ -347,11 +348,11 @@ def _build(data: dict, *, where: str) -> DesignSpec:
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{where}: 'name' must be a non-empty string")
-    maps = _whole(where, "maps", data.get("maps", 200), 1)
-    candidates = _whole(where, "candidates", data.get("candidates", 500), 1)
-    population = _whole(where, "population", data.get("population", 50), 2)
-    fresh = _whole(where, "fresh_maps", data.get("fresh_maps", 1000), 1)
-    front_max = _whole(where, "front_max", data.get("front_max", 8), 1)
+    maps = whole_number(where, "maps", data.get("maps", 200), 1)
+    candidates = whole_number(where, "candidates", data.get("candidates", 500), 1)
+    population = whole_number(where, "population", data.get("population", 50), 2)
+    fresh = whole_number(where, "fresh_maps", data.get("fresh_maps", 1000), 1)
+    front_max = whole_number(where, "front_max", data.get("front_max", 8), 1)
     cost = data.get("cost", "beams")
     if cost not in COSTS:
         raise ConfigError(f"{where}: cost = {cost!r}: expected one of {', '.join(COSTS)}")
@@ -384,4 +385,4 @@ def _build(data: dict, *, where: str) -> DesignSpec:
 
 
 __all__ = ["COSTS", "MAX_BEAMS", "DesignSpec", "Space", "Span", "aperture_cm2", "layout_key",
-           "load_design", "shared_settings", "sonar_fields"]
+           "load_design", "shared_settings", "sonar_fields", "whole_number"]
