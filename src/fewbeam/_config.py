@@ -37,6 +37,22 @@ _EDGE_UNITS = {
 """Edge suffix → (SI suffix, conversion to SI, factor from SI back, unit shown in messages)."""
 
 
+def named_spec(data: Mapping, allowed, *, where: str) -> str:
+    """The ``name`` of a spec's top-level table, after refusing keys not in ``allowed``.
+
+    A :class:`ConfigError` names the first unknown key (and lists the allowed ones), or
+    says that ``name`` must be a non-empty string.
+    """
+    unknown = set(data) - set(allowed)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}; allowed keys: "
+                          f"{', '.join(sorted(allowed))}")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}: 'name' must be a non-empty string")
+    return name
+
+
 def load_toml(path: str | Path, *, option: str | None = None) -> dict:
     """Read a TOML file; a missing, unreadable or malformed file is a :class:`ConfigError`.
 

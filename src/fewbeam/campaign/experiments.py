@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .._config import ConfigError, build, load_toml
+from .._config import ConfigError, build, load_toml, named_spec
 from ..avoidance import AvoidanceConfig
 from ..scenario import POLICIES
 from ..sonar import PRESETS, Sonar, load_sonar
@@ -122,13 +122,7 @@ def builtin_names() -> tuple[str, ...]:
 
 
 def _build(data: dict, *, where: str) -> Experiment:
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}; allowed keys: "
-                          f"{', '.join(sorted(_TOP_KEYS))}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}: 'name' must be a non-empty string")
+    name = named_spec(data, _TOP_KEYS, where=where)
     runs = data.get("runs", 1000)
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"{where}: runs = {runs!r}: expected a whole number ≥ 1")

@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._config import ConfigError, check_output_directory, load_toml
+from .._config import ConfigError, check_output_directory, load_toml, named_spec
 from ..campaign.experiments import SECTIONS, build_settings
 from ..campaign.runner import EpisodeProgress, dask_client, progress_mode, streams
 from ..sonar import load_sonar
@@ -127,13 +127,7 @@ def load_sensitivity(spec: str | Path | dict) -> SensitivitySpec:
 
 
 def _build(data: dict, *, where: str) -> SensitivitySpec:
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}; allowed keys: "
-                          f"{', '.join(sorted(_TOP_KEYS))}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}: 'name' must be a non-empty string")
+    name = named_spec(data, _TOP_KEYS, where=where)
     maps = whole_number(where, "maps", data.get("maps", 100), 1)
     trajectories = whole_number(where, "trajectories", data.get("trajectories", 10), 2)
     levels = whole_number(where, "levels", data.get("levels", 4), 2)

@@ -41,7 +41,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._config import ConfigError, load_toml
+from .._config import ConfigError, load_toml, named_spec
 from ..acoustics import FAMILIES
 from ..acoustics.seawater import sound_speed
 from ..campaign.experiments import SECTIONS, build_settings
@@ -341,13 +341,7 @@ def _build(data: dict, *, where: str) -> DesignSpec:
     if "vary" in data:
         raise ConfigError(f"{where}: [vary]: a design is judged in one setting; fix its "
                           "values in [world], [environment], … instead")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}; allowed keys: "
-                          f"{', '.join(sorted(_TOP_KEYS))}")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}: 'name' must be a non-empty string")
+    name = named_spec(data, _TOP_KEYS, where=where)
     maps = whole_number(where, "maps", data.get("maps", 200), 1)
     candidates = whole_number(where, "candidates", data.get("candidates", 500), 1)
     population = whole_number(where, "population", data.get("population", 50), 2)
