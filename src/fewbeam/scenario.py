@@ -29,7 +29,7 @@ from .avoidance import (
     TrajectoryTable,
     level_yaw_rate,
 )
-from .mapping import DEFAULT_PRIOR, MeasurementModel, grid_for_sonar
+from .mapping import MeasurementModel, grid_for_sonar
 from .mapping.motion import (
     MotionTables,
     TransitionOperator,
@@ -90,7 +90,7 @@ class Scenario:
     def build(cls, sonar: Sonar, *, world: WorldConfig | None = None,
               truth: Environment | None = None, estimate: Environment | None = None,
               vehicle: VehicleConfig | None = None, avoidance: AvoidanceConfig | None = None,
-              cell_multiple: int = 1, prior: float = DEFAULT_PRIOR,
+              cell_multiple: int = 1, prior: float | None = None,
               seed: int = 0) -> Scenario:
         """Precompute a scenario; ``estimate`` defaults to the truth (a perfectly informed vehicle).
 
@@ -105,9 +105,13 @@ class Scenario:
         ts_assumed = world_target_strength_db(world, estimate)
         grid = grid_for_sonar(sonar, estimate, target_strength_db=ts_assumed,
                               design_range_m=world.design_range_m, cell_multiple=cell_multiple,
-                              prior=prior)
-        measurement = MeasurementModel(grid, simulator(sonar, estimate),
-                                       target_strength_db=ts_assumed)
+                              prior=prior,
+                              obstacle_density_per_m2=avoidance.unseen_obstacle_density_per_m2,
+                              obstacle_radius_m=avoidance.assumed_obstacle_radius_m)
+        measurement = MeasurementModel(
+            grid, simulator(sonar, estimate), target_strength_db=ts_assumed,
+            obstacle_density_per_m2=(avoidance.unseen_obstacle_density_per_m2 if prior is None
+                                     else None))
         translation, trajectories = _shared_tables(grid, sonar.ping_interval_s, vehicle,
                                                    avoidance, seed)
         return cls(sonar, world, truth, estimate, vehicle, avoidance, ts_true, ts_assumed, grid,
@@ -162,7 +166,7 @@ class Scenario:
                              float(self.vehicle.radius_m))
 
     def initial_belief(self) -> np.ndarray:
-        """The uniform prior, except cells inside the blanking range, which are known clear.
+        """The grid's prior, except cells inside the blanking range, which are known clear.
 
         The vehicle is launched in water it knows to be clear where its own
         sonar is blind (an assumption of the scenario; every obstacle is at
@@ -280,7 +284,8 @@ def _shared_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: A
     build; they depend on nothing else (the Monte Carlo of the trajectories has
     its own seed), and both are only read afterwards.
     """
-    key = (grid.sector_edges_rad.tobytes(), grid.cell_length_m, grid.n_rings, grid.prior,
+    key = (grid.sector_edges_rad.tobytes(), grid.cell_length_m, grid.n_rings,
+           np.asarray(grid.prior).tobytes(),
            float(interval_s), vehicle.surge_m_s, vehicle.assumed_surge_std_m_s,
            vehicle.max_turn_rate_rad_s, vehicle.assumed_yaw_rate_std_rad_s, vehicle.radius_m,
            avoidance, int(seed))

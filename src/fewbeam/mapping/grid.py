@@ -17,7 +17,16 @@ import numpy as np
 from .._validate import check_range
 
 DEFAULT_PRIOR = 0.01
-"""Prior occupancy probability of a cell nobody has seen (see docs/model.md)."""
+"""A uniform prior occupancy probability, for grids built without an obstacle density
+(``PolarGrid`` alone, the tests).  Scenarios derive each cell's prior from the assumed
+obstacle density instead (:func:`occupancy_prior`, docs/model.md §4.1)."""
+
+DEFAULT_OBSTACLE_DENSITY_PER_M2 = 0.002
+"""Obstacles per m² the vehicle assumes: the paper's 10 obstacles in the 50 m × 100 m band
+ahead, the same density the avoidance assumes for water outside every cell."""
+
+CLEAR_PRIOR = 1e-6
+"""The prior of cells inside the blanking range: the water the vehicle is in."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,13 +40,14 @@ class PolarGrid:
         that are not cells).
     cell_length_m : ring length l_c, m.
     n_rings : number of rings; ring i covers ranges [i·l_c, (i+1)·l_c).
-    prior : occupancy probability of unseen area, in (0, 1).
+    prior : occupancy probability of unseen area, in (0, 1): one value for every cell, or
+        an (n_sectors, n_rings) array (:func:`occupancy_prior`).
     """
 
     sector_edges_rad: np.ndarray
     cell_length_m: float
     n_rings: int
-    prior: float = DEFAULT_PRIOR
+    prior: float | np.ndarray = DEFAULT_PRIOR
     ring_edges_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -52,6 +62,13 @@ class PolarGrid:
         check_range("cell_length_m", self.cell_length_m, 0.0, 100.0, low_open=True, unit=" m")
         check_range("n_rings", self.n_rings, 1, 100000)
         check_range("prior", self.prior, 0.0, 1.0, low_open=True, high_open=True)
+        if np.ndim(self.prior):
+            prior = np.array(self.prior, dtype=float)
+            if prior.shape != (edges.shape[0], self.n_rings):
+                raise ValueError(f"prior has shape {prior.shape}, expected "
+                                 f"{(edges.shape[0], self.n_rings)} (n_sectors, n_rings)")
+            prior.setflags(write=False)
+            object.__setattr__(self, "prior", prior)
         edges.setflags(write=False)
         object.__setattr__(self, "sector_edges_rad", edges)
         rings = self.cell_length_m * np.arange(self.n_rings + 1)
@@ -95,8 +112,13 @@ class PolarGrid:
         return 0.5 * self.sector_widths_rad[:, None] * (r[1:] ** 2 - r[:-1] ** 2)[None, :]
 
     def initial_belief(self) -> np.ndarray:
-        """The uniform prior everywhere: nothing is known before the first ping."""
+        """The prior everywhere: nothing is known before the first ping."""
         return np.full(self.shape, self.prior)
+
+    @property
+    def prior_cells(self) -> np.ndarray:
+        """The prior of every cell, (n_sectors, n_rings), read-only."""
+        return np.broadcast_to(np.asarray(self.prior, dtype=float), self.shape)
 
     # -- locating points -----------------------------------------------------------
 
@@ -117,6 +139,27 @@ class PolarGrid:
         sector = np.where(inside, sector, -1)
         outside = (sector < 0) | (ring < 0)
         return np.where(outside, -1, sector), np.where(outside, -1, ring)
+
+
+def occupancy_prior(widths_rad, cell_length_m: float, n_rings: int, density_per_m2: float,
+                    radius_m: float) -> np.ndarray:
+    """P(some obstacle's disc meets a cell) for discs of ``radius_m`` whose centres form a
+    Poisson field of ``density_per_m2``, per sector width and ring, (n_widths, n_rings).
+
+    A disc meets a cell of depth l and width w = R·Δθ when its centre lies in their Minkowski
+    sum, of area l·w + 2a(l + w) + πa² (the area :func:`~fewbeam.mapping.measurement.
+    body_probability` splits into face and body), so the prior is 1 − exp(−ρ·area).
+
+    >>> occupancy_prior([0.24], 0.373, 135, 0.002, 2.0)[0, [0, 134]].round(3).tolist()
+    [0.025, 0.124]
+    """
+    check_range("density_per_m2", density_per_m2, 0.0, 1.0, low_open=True, unit=" m⁻²")
+    check_range("radius_m", radius_m, 0.0, 100.0, unit=" m")
+    centre = (np.arange(n_rings) + 0.5) * cell_length_m
+    width = np.asarray(widths_rad, dtype=float).reshape(-1, 1) * centre[None, :]
+    area = (cell_length_m * width + 2.0 * radius_m * (cell_length_m + width)
+            + math.pi * radius_m ** 2)
+    return -np.expm1(-density_per_m2 * area)
 
 
 def sectors_from_cutoffs(cutoffs_rad: np.ndarray, footprints_rad: np.ndarray | None = None
@@ -165,7 +208,9 @@ def sectors_from_cutoffs(cutoffs_rad: np.ndarray, footprints_rad: np.ndarray | N
 
 
 def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_range_m: float,
-                   cell_multiple: int = 1, prior: float = DEFAULT_PRIOR) -> PolarGrid:
+                   cell_multiple: int = 1, prior: float | None = None,
+                   obstacle_density_per_m2: float = DEFAULT_OBSTACLE_DENSITY_PER_M2,
+                   obstacle_radius_m: float = 2.0) -> PolarGrid:
     """The grid matched to a sonar as the vehicle believes the sea to be.
 
     Ring length l_c = ``cell_multiple`` × the range resolution c·τ/2 (with the
@@ -180,6 +225,11 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     conical beams near it) but hears its whole footprint nearer, and its
     echoes need a sector of their own rather than the neighbour's
     (docs/model.md §4.1).  At least one beam must detect at the design range.
+
+    ``prior``: one value for every cell; by default (None) each cell's is
+    :func:`occupancy_prior` of its size for obstacles of ``obstacle_radius_m`` at
+    ``obstacle_density_per_m2``, and :data:`CLEAR_PRIOR` within the blanking range, where
+    the vehicle itself is.
     """
     from ..sonar import simulator
 
@@ -199,4 +249,8 @@ def grid_for_sonar(sonar, environment, *, target_strength_db: float, design_rang
     cutoffs = np.column_stack([np.fmin(cutoffs[:, 0], footprints[:, 0]),
                                np.fmax(cutoffs[:, 1], footprints[:, 1])])
     sectors = sectors_from_cutoffs(cutoffs, footprints)
+    if prior is None:
+        prior = occupancy_prior(sectors[:, 1] - sectors[:, 0], length, n_rings,
+                                obstacle_density_per_m2, obstacle_radius_m)
+        prior[:, length * np.arange(1, n_rings + 1) <= sonar.min_range_m] = CLEAR_PRIOR
     return PolarGrid(sectors, length, n_rings, prior)

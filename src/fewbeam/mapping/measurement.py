@@ -65,7 +65,7 @@ from scipy.special import logsumexp
 from .._validate import check_range
 from ..sonar import PingSimulator
 from .coverage import body_rings
-from .grid import PolarGrid
+from .grid import DEFAULT_PRIOR, PolarGrid, occupancy_prior
 from .llr import (
     MAX_PICKS,
     NEIGHBOUR_RINGS,
@@ -143,6 +143,10 @@ class MeasurementModel:
         (:data:`GUARD_SPAN_DEG`; 0: no guards).
     bearing_points, range_points : quadrature sizes (see module constants).
     explanation : how a ping's evidence is shared between cells (:data:`EXPLANATIONS`).
+    obstacle_density_per_m2 : with the joint explanation, each guard cell's prior is
+        :func:`~fewbeam.mapping.grid.occupancy_prior` of its size at this density, as the
+        scenario's grid cells' are; None: the grid's prior (:data:`DEFAULT_PRIOR` where the
+        grid's differs per cell), as the pairwise explaining away always takes it.
 
     The model's sectors are the grid's, then the starboard and the port guard.
     All the geometry — which bins each hypothetical echo enters, with which
@@ -161,8 +165,9 @@ class MeasurementModel:
     quadrature_shape : (S, P, U) sectors, bearing points, range points.
     n_mapped : the grid's sectors (the first ``n_mapped`` of S).
     log_q : ln of the quadrature size.
-    log_prior_odds : ln(π / (1 − π)), the guards' odds.
-    log_body, log_face : (S, N) ln η and ln(1 − η).
+    log_prior_odds : ln(π / (1 − π)), the guards' odds (scalar).
+    log_body, log_face : (S, N) ln η and ln(1 − η); a guard's shifted by its own prior log
+        odds less ``log_prior_odds`` where ``obstacle_density_per_m2`` is given.
     n_front : rings within the obstacle's depth 2a: where its face may lie nearer than a
         cell its body covers.
     informative : (N,) rings a ping can say anything about (bool).
@@ -174,7 +179,7 @@ class MeasurementModel:
                  obstacle_radius_m: float = DEFAULT_OBSTACLE_RADIUS_M,
                  guard_span_deg: float = GUARD_SPAN_DEG,
                  bearing_points: int = BEARING_POINTS, range_points: int = RANGE_POINTS,
-                 explanation: str = "joint"):
+                 explanation: str = "joint", obstacle_density_per_m2: float | None = None):
         check_range("target_strength_db", target_strength_db, -80.0, 40.0, unit=" dB")
         check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
         check_range("guard_span_deg", guard_span_deg, 0.0, 90.0, unit="°")
@@ -187,7 +192,8 @@ class MeasurementModel:
         self._options = dict(target_strength_db=target_strength_db,
                              obstacle_radius_m=obstacle_radius_m, guard_span_deg=guard_span_deg,
                              bearing_points=bearing_points, range_points=range_points,
-                             explanation=explanation)
+                             explanation=explanation,
+                             obstacle_density_per_m2=obstacle_density_per_m2)
         self.grid = grid
         self.estimate = estimate
         self.target_strength_db = float(target_strength_db)
@@ -265,13 +271,23 @@ class MeasurementModel:
         self.informative = np.any(weight > 0.0, axis=(1, 2))                    # rings with data
         # rings every range point of which is heard: where an obstacle's face can be ruled out
         self.face_heard = np.all(np.any(weight > 0.0, axis=2), axis=1)
-        self.log_prior_odds = math.log(grid.prior / (1.0 - grid.prior))
+        prior = float(grid.prior) if np.ndim(grid.prior) == 0 else DEFAULT_PRIOR
+        self.log_prior_odds = math.log(prior / (1.0 - prior))
         centre = 0.5 * (grid.ring_edges_m[:-1] + grid.ring_edges_m[1:])
         eta = body_probability(centre, hi - lo, grid.cell_length_m, self.obstacle_radius_m)
         eta = np.clip(eta, 1e-12, 1.0 - 1e-12)
         self.log_body = np.log(eta)
         self.log_face = np.log1p(-eta)
         self.n_front = max(1, body_rings(self.obstacle_radius_m, grid.cell_length_m))
+        if obstacle_density_per_m2 is not None and explanation == "joint" and n_sectors > n_mapped:
+            # A guard enters the joint explanation only through ω + Λ̃ and its face share,
+            # so its own prior odds, ring by ring, are carried by its face and body terms
+            # (both shifted alike: the face share is unchanged), over the scalar odds.
+            guard = occupancy_prior(hi[n_mapped:] - lo[n_mapped:], grid.cell_length_m, n_rings,
+                                    obstacle_density_per_m2, self.obstacle_radius_m)
+            shift = np.log(guard) - np.log1p(-guard) - self.log_prior_odds
+            self.log_body[n_mapped:] += shift
+            self.log_face[n_mapped:] += shift
         self._layout = None                   # the compiled kernel's layout, on first use
 
     def variant(self, **changes) -> MeasurementModel:

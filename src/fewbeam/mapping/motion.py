@@ -589,7 +589,8 @@ class TransitionOperator:
         Shared by every user of a cached operator, so its arrays are read-only.
     entering : array (n_cells,), e = 1 − row sums of M, in [0, 1]: the
         fraction of each new cell that came from no old cell.
-    prior : occupancy probability given to entering area (the grid's prior).
+    prior : occupancy probability given to entering area (the grid's prior: one value, or
+        one per new cell).
     shape : (n_sectors, n_rings) of the belief.
     factors : (rotation (n_sectors, n_sectors, n_rings), translation matrix) with
         M[(j′, i), ·] = Σ_j rotation[j′, j, i]·T[(j, i), ·]; the compiled predict applies
@@ -601,7 +602,7 @@ class TransitionOperator:
 
     matrix: sparse.csr_matrix
     entering: np.ndarray
-    prior: float
+    prior: float | np.ndarray
     shape: tuple[int, int]
     factors: tuple
     prior_entering: np.ndarray = field(init=False, repr=False)
@@ -613,7 +614,8 @@ class TransitionOperator:
         entering = np.asarray(self.entering, dtype=float)
         entering.setflags(write=False)
         object.__setattr__(self, "entering", entering)
-        prior_entering = (self.prior * entering).reshape(self.shape)
+        prior = np.broadcast_to(np.asarray(self.prior, dtype=float), self.shape)
+        prior_entering = prior * entering.reshape(self.shape)
         prior_entering.setflags(write=False)
         object.__setattr__(self, "prior_entering", prior_entering)
         rotation, translation = self.factors
