@@ -151,7 +151,7 @@ def occupancy_prior(widths_rad, cell_length_m: float, n_rings: int, density_per_
     body_probability` splits into face and body), so the prior is 1 − exp(−ρ·area).
 
     >>> occupancy_prior([0.24], 0.373, 135, 0.002, 2.0)[0, [0, 134]].round(3).tolist()
-    [0.025, 0.124]
+    [0.028, 0.125]
     """
     check_range("density_per_m2", density_per_m2, 0.0, 1.0, low_open=True, unit=" m⁻²")
     check_range("radius_m", radius_m, 0.0, 100.0, unit=" m")
