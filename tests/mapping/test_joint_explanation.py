@@ -101,7 +101,9 @@ def test_a_side_echo_gives_the_centre_no_positive_evidence():
         for ring in (60, 90, 120):
             echo = point_echo(mm, sector, ring, point=point)
             intensity = background * (1.0 + 1e3 * echo / echo.max())
-            for p in (0.01, 0.5):
+            # at its prior, as its neighbours are (a cell set below theirs would leave the
+            # straddled echo to the neighbouring ring), or believed
+            for p in (sc.grid.prior_cells[sector, ring], 0.5):
                 belief = sc.grid.initial_belief().copy()
                 belief[sector, ring] = p
                 joint = mm.llr_from_intensity(intensity, belief)
@@ -120,7 +122,7 @@ def test_where_nothing_is_heard_both_explanations_agree(scenario):
     intensity = background * rng.exponential(size=background.shape)   # background only
     belief = scenario.grid.initial_belief()
     own = mm.own_evidence(intensity)
-    odds = np.log(belief[0, 0] / (1.0 - belief[0, 0]))
+    odds = np.vstack([np.log(belief / (1.0 - belief)), mm.guard_log_odds])  # each cell's prior
     candidate = np.flatnonzero(((own + odds) > 0.0).any(axis=0))
     far = np.ones(scenario.grid.n_rings, dtype=bool)
     for ring in candidate:

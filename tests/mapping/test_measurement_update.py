@@ -52,7 +52,7 @@ def test_repeated_pings_drive_the_obstacle_cell_up_and_empty_cells_down(name):
     others = np.ones(grid.shape, bool)
     others[:, max(ring - 2, 0):ring + 3] = False
     others &= mm.informative[None, :]
-    assert np.all(belief[others] < grid.prior)
+    assert np.all(belief[others] < grid.prior_cells[others])    # each below its own prior
 
 
 @pytest.mark.parametrize("name", ["single", "three"])
@@ -63,7 +63,8 @@ def test_empty_pings_drive_cells_toward_zero_but_never_to_zero(name):
     assert np.median(observed) < 1e-3
     assert np.all(belief > 0.0) and np.all(belief < 1.0)
     unobserved = belief[:, ~mm.informative]
-    np.testing.assert_allclose(unobserved, grid.prior)   # blanking: no evidence, prior stays
+    np.testing.assert_allclose(unobserved, grid.prior_cells[:, ~mm.informative])  # blanking:
+    # no evidence, each cell's prior stays
 
 
 @pytest.mark.parametrize("level_db", [-200.0, 200.0, 0.0])

@@ -993,6 +993,13 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
     log_face[:, :n_rings] = model.log_face
     log_body = np.full((n_sectors, n_pad), -80.0)
     log_body[:, :n_rings] = model.log_body
+    if model.explanation == "joint":
+        # A guard enters the joint explanation only through ω + Λ̃ and its face share, so
+        # its own prior odds, ring by ring, are carried by its face and body terms over the
+        # scalar odds the kernel reads (both shifted alike: the face share is unchanged).
+        shift = model.guard_log_odds - model.log_prior_odds
+        log_face[model.n_mapped:, :n_rings] += shift
+        log_body[model.n_mapped:, :n_rings] += shift
     if fused:
         m = n_taps // n_beams - 1                                # bins per pulse, straddled
         margin = max(0, -int(first.min()))

@@ -165,9 +165,10 @@ class MeasurementModel:
     quadrature_shape : (S, P, U) sectors, bearing points, range points.
     n_mapped : the grid's sectors (the first ``n_mapped`` of S).
     log_q : ln of the quadrature size.
-    log_prior_odds : ln(π / (1 − π)), the guards' odds (scalar).
-    log_body, log_face : (S, N) ln η and ln(1 − η); a guard's shifted by its own prior log
-        odds less ``log_prior_odds`` where ``obstacle_density_per_m2`` is given.
+    log_prior_odds : ln(π / (1 − π)), the guards' odds in the pairwise explaining away.
+    guard_log_odds : (S − n_mapped, N) each guard ring's prior log odds in the joint
+        explanation (``log_prior_odds`` everywhere without ``obstacle_density_per_m2``).
+    log_body, log_face : (S, N) ln η and ln(1 − η).
     n_front : rings within the obstacle's depth 2a: where its face may lie nearer than a
         cell its body covers.
     informative : (N,) rings a ping can say anything about (bool).
@@ -279,15 +280,11 @@ class MeasurementModel:
         self.log_body = np.log(eta)
         self.log_face = np.log1p(-eta)
         self.n_front = max(1, body_rings(self.obstacle_radius_m, grid.cell_length_m))
-        if obstacle_density_per_m2 is not None and explanation == "joint" and n_sectors > n_mapped:
-            # A guard enters the joint explanation only through ω + Λ̃ and its face share,
-            # so its own prior odds, ring by ring, are carried by its face and body terms
-            # (both shifted alike: the face share is unchanged), over the scalar odds.
+        self.guard_log_odds = np.full((n_sectors - n_mapped, n_rings), self.log_prior_odds)
+        if obstacle_density_per_m2 is not None and explanation == "joint":
             guard = occupancy_prior(hi[n_mapped:] - lo[n_mapped:], grid.cell_length_m, n_rings,
                                     obstacle_density_per_m2, self.obstacle_radius_m)
-            shift = np.log(guard) - np.log1p(-guard) - self.log_prior_odds
-            self.log_body[n_mapped:] += shift
-            self.log_face[n_mapped:] += shift
+            self.guard_log_odds = np.log(guard) - np.log1p(-guard)
         self._layout = None                   # the compiled kernel's layout, on first use
 
     def variant(self, **changes) -> MeasurementModel:
@@ -404,8 +401,9 @@ class MeasurementModel:
         lam, body = self._face_and_body(intensity)
         own = np.logaddexp(self.log_face + lam, body)
         p = np.clip(belief, 1e-300, 1.0 - 1e-16)
-        omega = np.full(own.shape, self.log_prior_odds)
+        omega = np.empty(own.shape)
         omega[:self.n_mapped] = np.log(p) - np.log1p(-p)
+        omega[self.n_mapped:] = self.guard_log_odds
         chosen = np.zeros(own.shape, dtype=bool)
         picks = []
         while len(picks) < MAX_PICKS:
