@@ -130,3 +130,55 @@ def test_vehicle_uses_its_estimated_environment():
     np.testing.assert_array_equal(mm.estimate.background,
                                   simulator(preset("three"), belief_env).background)
     assert not np.array_equal(mm.estimate.background, simulator(preset("three"), truth).background)
+
+
+def mirrored_beams(sonar) -> list[int]:
+    """For each beam, the index of its mirror image about the bow (same widths, −azimuth)."""
+    beams = sonar.beams
+    return [next(j for j, c in enumerate(beams)
+                 if math.isclose(c.azimuth_rad, -b.azimuth_rad, abs_tol=1e-12)
+                 and math.isclose(c.horizontal_width_rad, b.horizontal_width_rad))
+            for b in beams]
+
+
+@pytest.mark.parametrize("name", ["single", "three", "three-fan"])
+def test_the_measurement_model_of_a_symmetric_sonar_is_its_own_mirror_image(name):
+    """Every preset is symmetric about the bow, so each cell's hypothesis (its quadrature
+    points' SNR in every beam) must equal its mirror cell's in the mirror beam, guards
+    included: a model that is not favours one side."""
+    grid, sim, mm = model(name)
+    n_sectors, n_p, n_u = mm.quadrature_shape
+    n_beams = len(sim.sonar.beams)
+    g = mm.g.reshape(n_sectors, n_p, n_u, n_beams, -1, grid.n_rings)
+    sector = [grid.n_sectors - 1 - s for s in range(grid.n_sectors)]
+    n_guards = n_sectors - grid.n_sectors
+    sector += [grid.n_sectors + n_guards - 1 - k for k in range(n_guards)]
+    beam = mirrored_beams(sim.sonar)
+    for s in range(n_sectors):
+        mirror = g[sector[s]][:, :, beam]
+        if s < grid.n_sectors:          # a mapped sector's bearing points run across it
+            mirror = mirror[::-1]       # (a guard's from its fan edge outward)
+        np.testing.assert_allclose(g[s], mirror, rtol=1e-12, atol=0.0)
+    np.testing.assert_array_equal(mm.guard_log_odds, mm.guard_log_odds[::-1])
+
+
+@pytest.mark.parametrize("name", ["three", "three-fan"])
+@pytest.mark.parametrize("bearing_deg", [24.0, 26.0, 29.0])
+def test_a_mirrored_ping_gives_the_mirrored_evidence(name, bearing_deg):
+    """An obstacle at 20 m near the fan's edge, inside or just outside it, where a side
+    sector and a guard compete for its echo: the LLR of the mirror image of a ping (beams
+    exchanged) is the mirror image of its LLR, compiled kernel and NumPy reference alike.
+    (With the guards' points ordered from the starboard edge in both guards, five pings at
+    these bearings gave LLRs 51 nats apart.)"""
+    grid, sim, mm = model(name)
+    b = math.radians(bearing_deg)
+    obstacles = Obstacles([20.0 * math.cos(b)], [20.0 * math.sin(b)], 1.0, TS)
+    beam = mirrored_beams(sim.sonar)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        intensity = sim.ping(ORIGIN, obstacles, rng).intensity
+        for llr in (mm.llr_from_intensity, mm.llr_reference):
+            direct = llr(intensity)
+            mirrored = llr(intensity[beam])[::-1]
+            assert np.abs(direct).max() > 5.0            # the ping says something
+            np.testing.assert_allclose(mirrored, direct, atol=1e-3)

@@ -111,6 +111,20 @@ posterior odds, and each cell's LLR is conditional on the others (docs/model.md 
 three rings, with two echoes taken as at least as likely as the louder alone."""
 
 
+def guard_offsets(bearing_points: int, range_points: int) -> np.ndarray:
+    """Where a guard's quadrature points lie across its span, as a share of it counted from
+    the fan's edge outward: (P, U), P·U distinct bearings (a point of range point u at
+    (U·p + U − 1 − u + ½)/(P·U)).
+
+    Both guards use the same offsets from their fan edge, so the measurement model is
+    mirror-symmetric about the bow.  The bearing nearest the edge goes with the far range
+    point: of the two orders that keep the symmetry, the one chosen on development maps
+    (campaign seed 1000; docs/model.md §4.2)."""
+    p = np.arange(bearing_points)[:, None]
+    u = np.arange(range_points)[None, :]
+    return (range_points * p + (range_points - 1 - u) + 0.5) / (bearing_points * range_points)
+
+
 def body_probability(ranges_m, sector_width_rad, cell_length_m, obstacle_radius_m):
     """η: P(a cell covered by an obstacle holds none of its echoing face), per cell.
 
@@ -216,13 +230,17 @@ class MeasurementModel:
         self.n_mapped = n_mapped
 
         # Quadrature bearings (S, P, U): midpoints of P sub-sectors, the same for each range
-        # point; a guard's P·U points interleave P·U distinct bearings across its span.
+        # point.  A guard's P·U points interleave P·U distinct bearings across its span,
+        # counted from the fan's edge outward in both guards, so that the model is the mirror
+        # image of itself about the bow; the bearing nearest the fan's edge goes with the far
+        # range point (docs/model.md §4.2).
         lo, hi = edges[:, 0], edges[:, 1]
         frac = np.empty((n_sectors, bearing_points, range_points))
         frac[:n_mapped] = ((np.arange(bearing_points) + 0.5) / bearing_points)[None, :, None]
-        frac[n_mapped:] = ((range_points * np.arange(bearing_points)[:, None]
-                            + np.arange(range_points)[None, :] + 0.5)
-                           / (bearing_points * range_points))[None]
+        if n_sectors > n_mapped:
+            from_edge = guard_offsets(bearing_points, range_points)
+            frac[n_mapped] = 1.0 - from_edge          # the starboard guard: its edge is high
+            frac[n_mapped + 1:] = from_edge           # the port guard: its edge is low
         bearing = lo[:, None, None] + (hi - lo)[:, None, None] * frac
         frac_u = (np.arange(range_points) + 0.5) / range_points
         r_lo = grid.ring_edges_m[:-1]
