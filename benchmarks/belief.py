@@ -539,7 +539,7 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
     """The centre's false confident cells: two-sided, in turns, and what discs would say."""
     lo, hi = band
     counts = {"false": [0, 0, 0], "occupied": [0, 0, 0]}    # both sides, full turn, all
-    margins, first = [], []
+    margins, first, extra_centre, side_given_centre = [], [], [], []
     for sc, obstacles, history, beliefs, rho, phi, dist in _episodes(sonar, maps, seed):
         grid = sc.grid
         centre = grid.n_sectors // 2
@@ -583,6 +583,23 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
                                            np.r_[bearings[rest], bearings[k]]) for k in at_range)
             first.append(side_alone - _best_with_centre(sc, pose, x, ranges[rest],
                                                         bearings[rest], grid_r, grid_a))
+            # what the joint explanation's final LLRs would say with disc hypotheses: the
+            # best centre disc's gain given the true discs (its LLR given the others, were
+            # it chosen), and each true side disc's gain given the rest and the centre disc
+            # that best explains them (whether the greedy search would still choose it)
+            extra_centre.append(_best_with_centre(sc, pose, x, ranges[view], bearings[view],
+                                                  grid_r, grid_a) - truth)
+            for k in at_range:
+                keep = [j for j in view if j != k]
+                best_c = max(((rr, aa) for rr in grid_r for aa in grid_a),
+                             key=lambda ra, keep=keep: _disc_set_ell(
+                                 sc, pose, x, np.r_[ranges[keep], ra[0]],
+                                 np.r_[bearings[keep], ra[1]]))
+                without = _disc_set_ell(sc, pose, x, np.r_[ranges[keep], best_c[0]],
+                                        np.r_[bearings[keep], best_c[1]])
+                side_given_centre.append(_disc_set_ell(
+                    sc, pose, x, np.r_[ranges[view], best_c[0]],
+                    np.r_[bearings[view], best_c[1]]) - without)
     print(f"{sonar}, centre sector, {lo:g}–{hi:g} m, {maps} maps of seed {seed}: confident "
           "cell-pings (belief ≥ 0.99)")
     for kind, (both, turning, total) in counts.items():
@@ -595,6 +612,12 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
               f"alternative in {np.sum(m > 0)} (median {np.median(m):+.1f} nats, smallest "
               f"{m.min():+.1f}); as a first pick the better true side disc beats the best "
               f"centre disc in {np.sum(f > 0)} (median {np.median(f):+.1f} nats)")
+        e, g = np.array(extra_centre), np.array(side_given_centre)
+        print(f"  given the true discs, the best centre disc gains in {np.sum(e > 0)} of "
+              f"{len(e)} (median {np.median(e):+.1f} nats, largest {e.max():+.1f}); given the "
+              f"others and the centre disc that best explains them, a true side disc at the "
+              f"cell's range still gains in {np.sum(g > 0)} of {len(g)} (median "
+              f"{np.median(g):+.1f}, smallest {g.min():+.1f})")
 
 
 def main() -> int:
