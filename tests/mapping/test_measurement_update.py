@@ -159,7 +159,9 @@ def test_the_measurement_model_of_a_symmetric_sonar_is_its_own_mirror_image(name
         if s < grid.n_sectors:          # a mapped sector's bearing points run across it
             mirror = mirror[::-1]       # (a guard's from its fan edge outward)
         np.testing.assert_allclose(g[s], mirror, rtol=1e-12, atol=0.0)
-    np.testing.assert_array_equal(mm.guard_log_odds, mm.guard_log_odds[::-1])
+    derived = mm.variant(obstacle_density_per_m2=0.002)     # each guard ring's own prior
+    assert np.ptp(derived.guard_log_odds) > 1.0
+    np.testing.assert_array_equal(derived.guard_log_odds, derived.guard_log_odds[::-1])
 
 
 @pytest.mark.parametrize("name", ["three", "three-fan"])

@@ -141,13 +141,21 @@ class PolarGrid:
         return np.where(outside, -1, sector), np.where(outside, -1, ring)
 
 
+def disc_cover_area_m2(width_m, cell_length_m: float, radius_m: float):
+    """Area where a disc's centre must lie for the disc of ``radius_m`` to meet a cell of depth
+    l and width w: their Minkowski sum, l·w + 2a(l + w) + πa² (m², shaped as ``width_m``)."""
+    w = np.asarray(width_m, dtype=float)
+    a = float(radius_m)
+    return cell_length_m * w + 2.0 * a * (cell_length_m + w) + math.pi * a * a
+
+
 def occupancy_prior(widths_rad, cell_length_m: float, n_rings: int, density_per_m2: float,
                     radius_m: float) -> np.ndarray:
     """P(some obstacle's disc meets a cell) for discs of ``radius_m`` whose centres form a
     Poisson field of ``density_per_m2``, per sector width and ring, (n_widths, n_rings).
 
     A disc meets a cell of depth l and width w = R·Δθ when its centre lies in their Minkowski
-    sum, of area l·w + 2a(l + w) + πa² (the area :func:`~fewbeam.mapping.measurement.
+    sum (:func:`disc_cover_area_m2`, the area :func:`~fewbeam.mapping.measurement.
     body_probability` splits into face and body), so the prior is 1 − exp(−ρ·area).
 
     >>> occupancy_prior([0.24], 0.373, 135, 0.002, 2.0)[0, [0, 134]].round(3).tolist()
@@ -157,9 +165,7 @@ def occupancy_prior(widths_rad, cell_length_m: float, n_rings: int, density_per_
     check_range("radius_m", radius_m, 0.0, 100.0, unit=" m")
     centre = (np.arange(n_rings) + 0.5) * cell_length_m
     width = np.asarray(widths_rad, dtype=float).reshape(-1, 1) * centre[None, :]
-    area = (cell_length_m * width + 2.0 * radius_m * (cell_length_m + width)
-            + math.pi * radius_m ** 2)
-    return -np.expm1(-density_per_m2 * area)
+    return -np.expm1(-density_per_m2 * disc_cover_area_m2(width, cell_length_m, radius_m))
 
 
 def sectors_from_cutoffs(cutoffs_rad: np.ndarray, footprints_rad: np.ndarray | None = None

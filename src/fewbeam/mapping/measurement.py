@@ -65,7 +65,7 @@ from scipy.special import logsumexp
 from .._validate import check_range
 from ..sonar import PingSimulator
 from .coverage import body_rings
-from .grid import DEFAULT_PRIOR, PolarGrid, occupancy_prior
+from .grid import DEFAULT_PRIOR, PolarGrid, disc_cover_area_m2, occupancy_prior
 from .llr import (
     MAX_PICKS,
     NEIGHBOUR_RINGS,
@@ -137,9 +137,7 @@ def body_probability(ranges_m, sector_width_rad, cell_length_m, obstacle_radius_
     """
     a = float(obstacle_radius_m)
     w = np.asarray(ranges_m, dtype=float)[None, :] * np.asarray(sector_width_rad)[:, None]
-    lw = cell_length_m * w
-    body = math.pi * a * a
-    return body / (lw + 2.0 * a * (cell_length_m + w) + body)
+    return math.pi * a * a / disc_cover_area_m2(w, cell_length_m, a)
 
 
 class MeasurementModel:
