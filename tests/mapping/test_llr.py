@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fewbeam.jit import FASTMATH, exp_f32, exp_nonpositive_f32, log_f32
-from fewbeam.mapping.llr import llr_into, llr_kernel, new_llr_scratch, prepare_llr
+from fewbeam.mapping.llr import _nearer_max, llr_into, llr_kernel, new_llr_scratch, prepare_llr
 from fewbeam.mapping.measurement import LLR_LIMIT, MeasurementModel
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
@@ -79,6 +79,25 @@ def test_llr_fast_matches_numpy(scenario):
             atol = 1e-3 if "200 dB" in name else 5e-4
             np.testing.assert_allclose(out, mm.llr_reference(intensity, belief), rtol=1e-4,
                                        atol=atol, err_msg=f"{label}, {name}")
+
+
+@pytest.mark.parametrize("n_front", [1, 2, 3, 4, 5, 7, 8, 11, 16, 21, 40])
+def test_nearer_max_is_the_largest_heard_value_of_the_nearer_rings(n_front):
+    """The body term's window maximum (doubling windows) equals the direct loop over the
+    n_front nearer rings that are heard, exactly, rings unheard at the start and scattered."""
+    rng = np.random.default_rng(n_front)
+    n = 37
+    lam = rng.normal(0.0, 50.0, n)
+    heard = (rng.random(n) > 0.3).astype(float)
+    heard[:3] = 0.0
+    out, a, b = np.zeros(n), np.zeros(n), np.zeros(n)
+    _nearer_max(lam, heard, n_front, n, out, a, b)
+    want = np.full(n, -1e30)
+    for i in range(n):
+        for j in range(1, n_front + 1):
+            if i - j >= 0 and heard[i - j] > 0.5:
+                want[i] = max(want[i], lam[i - j])
+    np.testing.assert_array_equal(out, want)
 
 
 def test_exp_f32_matches_numpy():

@@ -602,6 +602,29 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
         lam[s_lo + c % n_s, n_lo + c // n_s] = term[c] + math.log(tot) - log_q
 
 
+@inline
+def _nearer_max(lam, heard, n_front, n_rings, out, a, b):
+    """out[n] = the largest ``lam`` of the rings n − n_front … n − 1 that are ``heard``
+    (−1e30 where there is none), by doubling windows: ⌈log₂ n_front⌉ + 1 vector passes, where
+    a loop over the window per ring is n_front scalar ones.  ``a`` and ``b``: scratch rows."""
+    for n in range(n_rings):
+        a[n] = lam[n] if heard[n] > 0.5 else -1e30
+    width = 1                           # a[n]: the largest of rings n − width + 1 … n
+    while 2 * width <= n_front:
+        for n in range(width):
+            b[n] = a[n]
+        for n in range(width, n_rings):
+            b[n] = max(a[n], a[n - width])
+        a, b = b, a
+        width *= 2
+    lag = n_front - width               # width ≤ n_front < 2·width
+    out[0] = -1e30
+    for n in range(1, n_rings):
+        out[n] = a[n - 1]
+    for n in range(lag + 1, n_rings):
+        out[n] = max(out[n], a[n - 1 - lag])
+
+
 @jit(fastmath=FASTMATH, error_model="numpy")
 def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w, rwork, r32,
                      work32, log_face, log_body, ring_params, n_mapped, n_front, log_q,
@@ -637,16 +660,14 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
             res[n] = log_f32(arg[n])
         for n in range(n_pad):
             lam_s[n] = top_s[n] + res[n] - log_q
+    gain = cells[3]                     # ω + Λ̃: the posterior log-odds of a cell alone
     for s in range(n_sectors):
         lam_s = lam[s]
         own_s = own[s]
         body_s = body[s]
+        _nearer_max(lam_s, face_heard, n_front, n_rings, body_s, own_s, gain[s])
         for n in range(n_rings):
-            near = -1e30
-            for j in range(1, n_front + 1):
-                if n - j >= 0 and face_heard[n - j] > 0.5:
-                    near = max(near, lam_s[n - j])
-            body_s[n] = log_body[s, n] + min(near, 0.0)
+            body_s[n] = log_body[s, n] + min(body_s[n], 0.0)
             a = log_face[s, n] + lam_s[n]
             own_s[n] = max(a, body_s[n])
             arg[n] = np.float32(-abs(a - body_s[n]))
@@ -654,7 +675,6 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
             res[n] = log_f32(np.float32(1.0) + exp_nonpositive_f32(arg[n]))
         for n in range(n_rings):
             own_s[n] += res[n]
-    gain = cells[3]                     # ω + Λ̃: the posterior log-odds of a cell alone
     for s in range(n_sectors):
         own_s = own[s]
         gain_s = gain[s]
