@@ -6,6 +6,8 @@ against its NumPy oracle.
 * one point echo in a side sector of ``three-fan``: the centre cells of its range get no
   positive evidence (the pairwise approximation floors their evidence at zero: it cannot
   refute them);
+* two side echoes at one range: the exchange move takes out the centre point the greedy
+  search chose first;
 * where no echo is heard, both explanations agree;
 * believed cells behind a loud face join the explanation as its body and add no echo.
 """
@@ -111,6 +113,33 @@ def test_a_side_echo_gives_the_centre_no_positive_evidence():
                 assert np.all(joint[centre, ring - 1:ring + 2] <= 1e-3)
             floored = pairwise(mm).llr_from_intensity(intensity, belief)
             assert np.all(floored[centre, ring - 1:ring + 2] >= -1e-4)
+
+
+@pytest.mark.parametrize("ring", [90, 120])
+def test_two_side_echoes_at_one_range_are_not_left_to_a_centre_point(ring):
+    """Two point echoes at one range, one in each side sector of ``three-fan``, at the
+    bearings nearest the centre: one centre point explains both better than either side
+    point, so the greedy search chooses it first and the side cells, explained by it, gained
+    2.5 and 9.8 nats (the centre 50).  The exchange move takes it out, the set grown again
+    without it holds both side cells, and its log posterior odds is higher: the side cells
+    get their whole evidence, the centre next to none."""
+    sc = Scenario.build(preset("three-fan"))
+    mm = sc.measurement
+    background = 1.0 / mm.inv_background
+    n_p = mm.quadrature_shape[1]
+    starboard = point_echo(mm, 0, ring, point=(n_p - 1) * 2)
+    port = point_echo(mm, 2, ring, point=0)
+    intensity = background * (1.0 + 1.2e3 * starboard / starboard.max()     # not a mirror
+                              + 1e3 * port / port.max())                  # image: no ties
+    layout, scratch = mm.layout()
+    scratch.jpick[:] = -2
+    llr = np.empty(sc.grid.shape)
+    llr_into(llr, intensity, sc.grid.initial_belief(), layout, scratch)
+    assert (scratch.jpick[0, 0], scratch.jpick[1, 0]) == (-1, ring)   # chosen first, left out
+    assert llr[0, ring] > 23.0 and llr[2, ring] > 23.0
+    assert np.all(llr[1, ring - 1:ring + 2] < 5.0)              # (greedy alone: 50, the clip)
+    np.testing.assert_allclose(llr, mm.llr_reference(intensity, sc.grid.initial_belief()),
+                               rtol=1e-4, atol=1e-3)
 
 
 def test_where_nothing_is_heard_both_explanations_agree(scenario):

@@ -602,6 +602,91 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
         lam[s_lo + c % n_s, n_lo + c // n_s] = term[c] + math.log(tot) - log_q
 
 
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
+              top_of, arg, res):
+    """Λ, Λ̃ (``own``), ω + Λ̃ (``gain``, where not chosen) and the block tops of the cells
+    whose taps may share bins with ring ``bn``'s (rings bn ± NEIGHBOUR_RINGS, every sector),
+    given the echoes ``extra``."""
+    n_sectors = own.shape[0]
+    n_rings = rsnr.shape[0]
+    lo = max(bn - NEIGHBOUR_RINGS, 0)
+    hi = min(bn + NEIGHBOUR_RINGS + 1, n_rings)
+    _lambda_given(lo, hi, np.int64(0), n_sectors, x, extra, rsnr, rgath, rwork, r32, log_q,
+                  lam)
+    n_w = hi - lo
+    for s in range(n_sectors):          # Λ̃ = ln(e^{ln(1−η) + Λ} + e^{body}), in float32 passes
+        for n in range(lo, hi):
+            a = log_face[s, n] + lam[s, n]
+            arg[s * n_w + n - lo] = np.float32(-abs(a - body[s, n]))
+    for i in range(n_sectors * n_w):
+        res[i] = log_f32(np.float32(1.0) + exp_nonpositive_f32(arg[i]))
+    for s in range(n_sectors):
+        for n in range(lo, hi):
+            value = max(log_face[s, n] + lam[s, n], body[s, n]) + res[s * n_w + n - lo]
+            if gain[s, n] > -1e299:         # (not chosen, informative)
+                gain[s, n] += value - own[s, n]
+            own[s, n] = value
+        for j in range(lo // _PICK_BLOCK, (hi - 1) // _PICK_BLOCK + 1):
+            top_of[s, j] = _block_top(gain[s], j, n_rings)
+
+
+@jit(fastmath=FASTMATH, error_model="numpy")
+def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
+          top_of, pick, w, arg, res):
+    """Add to the set (``pick``, ``w`` from entry ``n_picks`` on) the cell of largest ω + Λ̃
+    while one is positive, its echo to ``extra``, evaluating again the cells that share its
+    bins; return the set's new size and the sum of the gains added."""
+    n_sectors = own.shape[0]
+    n_rings = rsnr.shape[0]
+    n_blocks = -(-n_rings // _PICK_BLOCK)
+    n_q = w.shape[1]
+    vals = rwork[1]
+    added = 0.0
+    while n_picks < MAX_PICKS:
+        best = 0.0                      # the first largest, by sector then ring, as a scan
+        bs = -1
+        bj = -1
+        for s in range(n_sectors):
+            for j in range(n_blocks):
+                if top_of[s, j] > best:
+                    best = top_of[s, j]
+                    bs = s
+                    bj = j
+        if bs < 0:
+            break
+        bn = bj * _PICK_BLOCK
+        for n in range(bj * _PICK_BLOCK, min((bj + 1) * _PICK_BLOCK, n_rings)):
+            if gain[bs, n] == best:
+                bn = n
+                break
+        added += best
+        # the chosen cell's echo: its points weighted by their likelihood (given S)
+        _lambda_given(bn, bn + 1, np.int64(bs), bs + 1, x, extra, rsnr, rgath, rwork, r32, log_q,
+                      lam)
+        top = -1e300
+        for q in range(n_q):
+            top = max(top, vals[q])
+        tot = 0.0
+        for q in range(n_q):
+            w[n_picks, q] = math.exp(max(vals[q] - top, -80.0))
+            tot += w[n_picks, q]
+        # present as a face (its echo) or as the body behind a nearer face (no echo of its
+        # own): the echo it adds is the face's, times the face's share of its presence
+        a = log_face[bs, bn] + lam[bs, bn]
+        face = math.exp(a - _log_add(a, body[bs, bn]))
+        for q in range(n_q):
+            w[n_picks, q] *= face / tot
+        _add_echo(extra, w[n_picks], rsnr, rgath, bs, bn, 1.0)
+        gain[bs, bn] = -1e300               # chosen: never again
+        pick[0, n_picks] = bs
+        pick[1, n_picks] = bn
+        n_picks += 1
+        _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
+                  top_of, arg, res)
+    return n_picks, added
+
+
 @inline
 def _nearer_max(lam, heard, n_front, n_rings, out, a, b):
     """out[n] = the largest ``lam`` of the rings n − n_front … n − 1 that are ``heard``
@@ -626,21 +711,23 @@ def _nearer_max(lam, heard, n_front, n_rings, out, a, b):
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w, rwork, r32,
-                     work32, log_face, log_body, ring_params, n_mapped, n_front, log_q,
-                     log_prior_odds, limit, out):
-    """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily.
+def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, cells, pick, w,
+                     rwork, r32, work32, log_face, log_body, ring_params, n_mapped, n_front,
+                     log_q, log_prior_odds, limit, out):
+    """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily,
+    then improved by exchange moves.
 
     The set S starts empty; the cell whose posterior log-odds ω + Λ̃ (Λ̃ given S) is largest
     and positive joins it, its echo (the mean of its quadrature points weighted by their
     likelihood) becomes part of the background, and the cells that share its bins are
-    evaluated again; until no cell is more likely present than absent.  Each cell's LLR is
-    then its Λ̃ given S (given S less itself for the cells of S).
+    evaluated again; until no cell is more likely present than absent.  Then each cell the
+    search chose first in a mapped sector is taken out in turn, and the set grown again
+    without it; the new set is kept where its log posterior odds (the sum of the gains with
+    which its cells joined) is higher.  Each cell's LLR is then its Λ̃ given S (given S less
+    itself for the cells of S).
     """
     n_sectors, n_pad = peak.shape
     n_rings = out.shape[1]
-    n_q = w.shape[1]
-    vals = rwork[1]
     informative = ring_params[0]
     face_heard = ring_params[2]
     lam = cells[0]
@@ -661,6 +748,7 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
         for n in range(n_pad):
             lam_s[n] = top_s[n] + res[n] - log_q
     gain = cells[3]                     # ω + Λ̃: the posterior log-odds of a cell alone
+    omega = cells[5]                    # ω: the prior log-odds of a cell
     for s in range(n_sectors):
         lam_s = lam[s]
         own_s = own[s]
@@ -689,74 +777,52 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, cells, pick, w,
             for n in range(n_rings):
                 res[n] = log_prior_odds
         for n in range(n_rings):
+            omega[s, n] = res[n]
             gain_s[n] = res[n] + own_s[n] if informative[n] > 0.5 else -1e300
     top_of = cells[4]                   # each block of _PICK_BLOCK rings' largest gain
     n_blocks = -(-n_rings // _PICK_BLOCK)
     for s in range(n_sectors):
         for j in range(n_blocks):
             top_of[s, j] = _block_top(gain[s], j, n_rings)
-    n_picks = 0
-    while n_picks < MAX_PICKS:
-        best = 0.0                      # the first largest, by sector then ring, as a scan
-        bs = -1
-        bj = -1
-        for s in range(n_sectors):
-            for j in range(n_blocks):
-                if top_of[s, j] > best:
-                    best = top_of[s, j]
-                    bs = s
-                    bj = j
-        if bs < 0:
-            break
-        bn = bj * _PICK_BLOCK
-        for n in range(bj * _PICK_BLOCK, min((bj + 1) * _PICK_BLOCK, n_rings)):
-            if gain[bs, n] == best:
-                bn = n
-                break
-        # the chosen cell's echo: its points weighted by their likelihood (given S)
-        _lambda_given(bn, bn + 1, np.int64(bs), bs + 1, x, extra, rsnr, rgath, rwork, r32, log_q,
-                      lam)
-        top = -1e300
-        for q in range(n_q):
-            top = max(top, vals[q])
-        tot = 0.0
-        for q in range(n_q):
-            w[n_picks, q] = math.exp(max(vals[q] - top, -80.0))
-            tot += w[n_picks, q]
-        # present as a face (its echo) or as the body behind a nearer face (no echo of its
-        # own): the echo it adds is the face's, times the face's share of its presence
-        a = log_face[bs, bn] + lam[bs, bn]
-        face = math.exp(a - _log_add(a, body[bs, bn]))
-        for q in range(n_q):
-            w[n_picks, q] *= face / tot
-        _add_echo(extra, w[n_picks], rsnr, rgath, bs, bn, 1.0)
-        gain[bs, bn] = -1e300               # chosen: never again
-        pick[0, n_picks] = bs
-        pick[1, n_picks] = bn
-        n_picks += 1
-        lo = max(bn - NEIGHBOUR_RINGS, 0)
-        hi = min(bn + NEIGHBOUR_RINGS + 1, n_rings)
-        _lambda_given(lo, hi, np.int64(0), n_sectors, x, extra, rsnr, rgath, rwork, r32, log_q,
-                      lam)
-        n_w = hi - lo
-        for s in range(n_sectors):      # Λ̃ = ln(e^{ln(1−η) + Λ} + e^{body}), in float32 passes
-            for n in range(lo, hi):
-                a = log_face[s, n] + lam[s, n]
-                arg[s * n_w + n - lo] = np.float32(-abs(a - body[s, n]))
-        for i in range(n_sectors * n_w):
-            res[i] = log_f32(np.float32(1.0) + exp_nonpositive_f32(arg[i]))
-        for s in range(n_sectors):
-            for n in range(lo, hi):
-                value = max(log_face[s, n] + lam[s, n], body[s, n]) + res[s * n_w + n - lo]
-                if gain[s, n] > -1e299:         # (not chosen, informative)
-                    gain[s, n] += value - own[s, n]
-                own[s, n] = value
-            for j in range(lo // _PICK_BLOCK, (hi - 1) // _PICK_BLOCK + 1):
-                top_of[s, j] = _block_top(gain[s], j, n_rings)
+    n_picks, _ = _grow(0, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own,
+                       gain, top_of, pick, w, arg, res)
+    # exchange moves: the set without each of its first cells (mapped sectors), grown again
+    saved = cells[6:10]                 # Λ, Λ̃, ω + Λ̃ and block tops before a trial
+    for k in range(n_picks):
+        s = pick[0, k]
+        n = pick[1, k]
+        if s < 0 or s >= n_mapped:
+            continue
+        saved[0] = lam
+        saved[1] = own
+        saved[2] = gain
+        saved[3] = top_of
+        extra_saved[:] = extra
+        _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
+        _rewindow(n, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
+                  top_of, arg, res)
+        # the set's log posterior odds against no obstacle is the sum of its gains as they
+        # were chosen; without the cell it falls by the cell's gain given the others
+        change = -(omega[s, n] + own[s, n])
+        n_more, added = _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
+                              body, own, gain, top_of, pick, w, arg, res)
+        if change + added > 0.0:
+            pick[0, k] = -1             # left out; still never chosen again
+            n_picks = n_more
+        else:
+            lam[:] = saved[0]
+            own[:] = saved[1]
+            gain[:] = saved[2]
+            top_of[:] = saved[3]
+            extra[:] = extra_saved
+            for j in range(n_picks, n_more):    # (the trial's choices are not the set's)
+                pick[0, j] = -1
     # the cells of S: given S less themselves
     for k in range(n_picks):
         s = pick[0, k]
         n = pick[1, k]
+        if s < 0:
+            continue
         _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
         _lambda_given(n, n + 1, np.int64(s), s + 1, x, extra, rsnr, rgath, rwork, r32, log_q,
                       lam)
@@ -808,9 +874,11 @@ class LLRScratch(NamedTuple):
     cells: np.ndarray
     rings: np.ndarray
     work32: np.ndarray
-    jextra: np.ndarray          # echoes of the chosen obstacles, per padded intensity index
-    jcells: np.ndarray          # (5, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃, and
-    #                             the largest ω + Λ̃ of each block of _PICK_BLOCK rings
+    jextra: np.ndarray          # (2, ·) echoes of the chosen obstacles, per padded intensity
+    #                             index, and their copy before an exchange move
+    jcells: np.ndarray          # (10, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃, the
+    #                             largest ω + Λ̃ of each block of _PICK_BLOCK rings, ω, and
+    #                             copies of Λ, Λ̃, ω + Λ̃ and the block tops before a move
     jpick: np.ndarray           # (2, MAX_PICKS) int64
     jw: np.ndarray              # (MAX_PICKS, Q) echo weights of each pick
     jwork: np.ndarray           # (4, W·BT·S·Q), W = 2·NEIGHBOUR_RINGS + 1: tap terms, ℓ per
@@ -902,7 +970,8 @@ def _explained_jointly(out, belief, layout, scratch):
     """:func:`_explain_jointly` of the cell stage in ``scratch``, into ``out``."""
     cells = scratch.cells
     _explain_jointly(cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
-                     scratch.jextra, scratch.jcells, scratch.jpick, scratch.jw, scratch.jwork,
+                     scratch.jextra[0], scratch.jextra[1], scratch.jcells, scratch.jpick,
+                     scratch.jw, scratch.jwork,
                      scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
                      layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
                      layout.log_prior_odds, layout.limit, out)
@@ -1108,7 +1177,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
                          np.zeros((6, n_sectors, n_pad)), np.zeros((8, n_pad + 2)),
                          np.zeros((6, n_pad), dtype=np.float32),
-                         np.zeros(x.size), np.zeros((5, n_sectors, n_pad)),
+                         np.zeros((2, x.size)), np.zeros((10, n_sectors, n_pad)),
                          np.zeros((2, MAX_PICKS), dtype=np.int64), np.zeros((MAX_PICKS, n_q)),
                          np.zeros((4, n_work)), np.zeros((2, n_work), dtype=np.float32))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,

@@ -397,9 +397,12 @@ class MeasurementModel:
 
         The set S starts empty.  While some cell's posterior log-odds ω + Λ̃ is positive
         (Λ̃ given S: the echoes of S, each the mean of its quadrature points weighted by
-        their likelihood, are part of the background), the largest joins S.  A cell's LLR
-        is its Λ̃ given S, or given S less itself for the cells of S; the body term keeps
-        the unconditional Λ of the nearer rings.
+        their likelihood, are part of the background), the largest joins S.  Then each cell
+        chosen so in a mapped sector is taken out in turn and S grown again without it; the
+        new S is kept where its log posterior odds (the sum of its cells' gains as they
+        joined) is higher.  At most MAX_PICKS cells are chosen in all.  A cell's LLR is its
+        Λ̃ given S, or given S less itself for the cells of S; the body term keeps the
+        unconditional Λ of the nearer rings.
         """
         n_sectors, n_p, n_u = self.quadrature_shape
         n_rings = self.grid.n_rings
@@ -422,26 +425,56 @@ class MeasurementModel:
         omega[self.n_mapped:] = self.guard_log_odds
         chosen = np.zeros(own.shape, dtype=bool)
         picks = []
-        while len(picks) < MAX_PICKS:
-            gain = np.where(chosen | ~self.informative[None, :], -np.inf, omega + own)
-            c = np.unravel_index(int(np.argmax(gain)), gain.shape)
-            if not gain[c] > 0.0:
-                break
-            q_ell = cell_ell(*c, extra)
-            w = np.exp(np.maximum(q_ell - q_ell.max(), -80.0))
-            # the face's share of its presence: a body behind a nearer face adds no echo
-            face = self.log_face[c] + logsumexp(q_ell) - log_q
-            w *= np.exp(face - np.logaddexp(face, body[c])) / w.sum()
-            echo = w[:, None] * snr[c[0], :, :, c[1]]                    # (Q, BT)
-            np.add.at(extra, gather[:, :, c[1]], echo)
-            chosen[c] = True
-            picks.append((c, echo))
-            lo, hi = max(c[1] - NEIGHBOUR_RINGS, 0), min(c[1] + NEIGHBOUR_RINGS + 1, n_rings)
+        left_out = []                   # cells an exchange move took out of the set
+
+        def rewindow(ring):
+            lo, hi = max(ring - NEIGHBOUR_RINGS, 0), min(ring + NEIGHBOUR_RINGS + 1, n_rings)
             for s in range(n_sectors):
                 for n in range(lo, hi):
                     lam[s, n] = logsumexp(cell_ell(s, n, extra)) - log_q
             own[:, lo:hi] = np.logaddexp(self.log_face[:, lo:hi] + lam[:, lo:hi],
                                          body[:, lo:hi])
+
+        def grow():
+            """Add the best cell while its ω + Λ̃ is positive; the sum of the gains added."""
+            added = 0.0
+            while len(picks) + len(left_out) < MAX_PICKS:      # MAX_PICKS choices in all
+                gain = np.where(chosen | ~self.informative[None, :], -np.inf, omega + own)
+                c = np.unravel_index(int(np.argmax(gain)), gain.shape)
+                if not gain[c] > 0.0:
+                    break
+                added += gain[c]
+                q_ell = cell_ell(*c, extra)
+                w = np.exp(np.maximum(q_ell - q_ell.max(), -80.0))
+                # the face's share of its presence: a body behind a nearer face adds no echo
+                face = self.log_face[c] + logsumexp(q_ell) - log_q
+                w *= np.exp(face - np.logaddexp(face, body[c])) / w.sum()
+                echo = w[:, None] * snr[c[0], :, :, c[1]]                    # (Q, BT)
+                np.add.at(extra, gather[:, :, c[1]], echo)
+                chosen[c] = True
+                picks.append((c, echo))
+                rewindow(c[1])
+            return added
+
+        grow()
+        # exchange moves: each cell chosen first in a mapped sector is taken out in turn and
+        # the set grown again without it (the cell is never chosen again); the new set is
+        # kept where its log posterior odds, the sum of its cells' gains, is higher
+        for c, echo in list(picks):
+            if c[0] >= self.n_mapped:
+                continue
+            saved = (extra.copy(), lam.copy(), own.copy(), list(picks))
+            np.add.at(extra, gather[:, :, c[1]], -echo)
+            del picks[[item[0] for item in picks].index(c)]
+            left_out.append(c)
+            rewindow(c[1])
+            change = -(omega[c] + own[c])
+            if not change + grow() > 0.0:
+                extra[:], lam[:], own[:] = saved[:3]
+                for later, _ in picks[len(saved[3]) - 1:]:
+                    chosen[later] = False
+                picks[:] = saved[3]
+                left_out.pop()
         llr = own.copy()
         for c, echo in picks:
             np.add.at(extra, gather[:, :, c[1]], -echo)
