@@ -272,6 +272,29 @@ def _cells_blocked(g, const, taps, ell, rel, peak, total, n_p):
                 total[s, n] += rel[s, q, n]
 
 
+@inline
+def _nearer_max(lam, heard, n_front, n_rings, out, a, b):
+    """out[n] = the largest ``lam`` of the rings n − n_front … n − 1 that are ``heard``
+    (−1e30 where there is none), by doubling windows: ⌈log₂ n_front⌉ + 1 vector passes, where
+    a loop over the window per ring is n_front scalar ones.  ``a`` and ``b``: scratch rows."""
+    for n in range(n_rings):
+        a[n] = lam[n] if heard[n] > 0.5 else -1e30
+    width = 1                           # a[n]: the largest of rings n − width + 1 … n
+    while 2 * width <= n_front:
+        for n in range(width):
+            b[n] = a[n]
+        for n in range(width, n_rings):
+            b[n] = max(a[n], a[n - width])
+        a, b = b, a
+        width *= 2
+    lag = n_front - width               # width ≤ n_front < 2·width
+    out[0] = -1e30
+    for n in range(1, n_rings):
+        out[n] = a[n - 1]
+    for n in range(lag + 1, n_rings):
+        out[n] = max(out[n], a[n - 1 - lag])
+
+
 @jit(fastmath=FASTMATH, error_model="numpy")
 def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, ring_params,
                   n_mapped, n_front, log_q, log_prior_odds, limit, out):
@@ -297,9 +320,9 @@ def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, 
     results, bit for bit (measured: the LLRs of 1 444 development pings and the
     beliefs of the three recorded golden episodes, against the loops before
     this layout).  The largest face Λ of the ``n_front`` (≥ 1) nearer rings
-    is a running maximum over windows doubled from one ring (4 passes for
-    11 rings, each reading one slice and writing another, which vectorises;
-    the read-modify-write of 11 shifted slices did not).  Three beams: 31 →
+    is a running maximum over windows doubled from one ring
+    (:func:`_nearer_max`, shared with the joint explanation: 4 passes for 11
+    rings; the read-modify-write of 11 shifted slices did not vectorise).  Three beams: 31 →
     16 µs per ping.
 
     Compiled on its own, not inlined into :func:`llr_into`: inlined, its loops
@@ -331,33 +354,10 @@ def _explain_away(peak, total, belief, work, work32, rings, log_face, log_body, 
             res[n] = log_f32(arg[n])
         for n in range(n_pad):
             lam[n] = top_s[n] - log_q + res[n]
-        face = work[2, s]       # Λ where a face may be heard, −1e30 where not (blanked)
-        for n in range(n_pad):
-            face[n] = lam[n] * face_heard[n] + (face_heard[n] - 1.0) * 1e30
-        # the largest face Λ of the rings 1 … span nearer: windows doubled from 1
-        a = ev[s]
-        b = face
-        span = min(n_front, n_pad - 1)
-        a[0] = -1e30
-        dst = a[1:]
-        src = face[:n_pad - 1]
-        for n in range(dst.size):       # (separate read and write slices: vectorised)
-            dst[n] = src[n]
-        width = 1                       # a holds the window 1 … width
-        while True:                     # shifts 1, 2, 4, … then the rest, span − width
-            shift = width if 2 * width <= span else span - width
-            for n in range(shift):
-                b[n] = a[n]
-            dst = b[shift:]
-            hi = a[shift:]
-            lo = a[:n_pad - shift]
-            for n in range(dst.size):
-                dst[n] = max(hi[n], lo[n])
-            a, b = b, a
-            if shift < width:
-                break
-            width *= 2
-        near = a
+        # the largest face Λ of the rings 1 … n_front nearer (ev, odds and ω are written
+        # later: scratch rows here)
+        near = omega[s]
+        _nearer_max(lam, face_heard, min(n_front, n_pad - 1), n_pad, near, ev[s], work[2, s])
         body_s = log_body[s]
         face_s = log_face[s]
         for n in range(n_pad):
@@ -685,29 +685,6 @@ def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body
         _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
                   top_of, arg, res)
     return n_picks, added
-
-
-@inline
-def _nearer_max(lam, heard, n_front, n_rings, out, a, b):
-    """out[n] = the largest ``lam`` of the rings n − n_front … n − 1 that are ``heard``
-    (−1e30 where there is none), by doubling windows: ⌈log₂ n_front⌉ + 1 vector passes, where
-    a loop over the window per ring is n_front scalar ones.  ``a`` and ``b``: scratch rows."""
-    for n in range(n_rings):
-        a[n] = lam[n] if heard[n] > 0.5 else -1e30
-    width = 1                           # a[n]: the largest of rings n − width + 1 … n
-    while 2 * width <= n_front:
-        for n in range(width):
-            b[n] = a[n]
-        for n in range(width, n_rings):
-            b[n] = max(a[n], a[n - width])
-        a, b = b, a
-        width *= 2
-    lag = n_front - width               # width ≤ n_front < 2·width
-    out[0] = -1e30
-    for n in range(1, n_rings):
-        out[n] = a[n - 1]
-    for n in range(lag + 1, n_rings):
-        out[n] = max(out[n], a[n - 1 - lag])
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
