@@ -60,7 +60,7 @@ def _beliefs(scenario):
     """The prior, and beliefs from certainly empty to certainly occupied cells."""
     rng = np.random.default_rng(11)
     yield "prior", scenario.grid.initial_belief()
-    for k in range(2):          # (each makes the oracle's exchange moves try ~64 cells a ping)
+    for k in range(3):          # (each makes the exchange moves try ~64 cells a ping)
         logit = rng.uniform(-23.0, 23.0, scenario.grid.shape)
         yield f"random belief {k}", 1.0 / (1.0 + np.exp(-logit))
 

@@ -429,9 +429,11 @@ class MeasurementModel:
 
         def rewindow(ring):
             lo, hi = max(ring - NEIGHBOUR_RINGS, 0), min(ring + NEIGHBOUR_RINGS + 1, n_rings)
-            for s in range(n_sectors):
-                for n in range(lo, hi):
-                    lam[s, n] = logsumexp(cell_ell(s, n, extra)) - log_q
+            idx = gather[:, :, lo:hi]                                   # cell_ell, every
+            e = extra[idx]                                              # sector and ring
+            sp = snr[:, :, :, lo:hi] / (1.0 + e)                        # of the window
+            ell = (sp / (1.0 + sp) * (x[idx] / (1.0 + e)) - np.log1p(sp)).sum(axis=2)
+            lam[:, lo:hi] = logsumexp(ell, axis=1) - log_q
             own[:, lo:hi] = np.logaddexp(self.log_face[:, lo:hi] + lam[:, lo:hi],
                                          body[:, lo:hi])
 
