@@ -51,6 +51,23 @@ def test_the_step_turns_away_from_an_obstacle_ahead_and_reset_forgets(scenario):
     assert onboard.yaw_rate_command_rad_s is None
 
 
+def test_a_read_only_or_other_typed_ping_is_taken_and_a_misshapen_one_refused(scenario):
+    """A driver's buffer may be read-only or float32: the step copies it (same actions, same
+    beliefs as a float64 copy); a ping of another shape is an error that says which."""
+    pings = pings_approaching(scenario, n=12)
+    plain, other = (OnboardSystem(scenario, scenario.policy("auto")) for _ in range(2))
+    for ping in pings:
+        frozen = ping.astype(np.float32).astype(float)
+        frozen.setflags(write=False)
+        assert plain.step(frozen.copy(), 0.0) == other.step(frozen, 0.0)
+        np.testing.assert_array_equal(plain.belief, other.belief)
+    other.update(pings[0].astype(np.float32))
+    assert plain.belief.max() > 0.5
+    for bad in (pings[0][0], pings[0][:, :10], pings[0][None]):
+        with pytest.raises(ValueError, match=r"this sonar's pings are \(\d+, \d+\)"):
+            plain.step(bad, 0.0)
+
+
 def test_policies_without_sonar_have_no_onboard_step(scenario):
     for name in ("oracle", "never-avoid"):
         with pytest.raises(ValueError, match="uses no sonar"):
@@ -79,9 +96,9 @@ def _update_through(belief, predicted, llr, scratch, llr_scratch, level, motion,
 
 
 def test_the_update_through_kernels_is_the_update(scenario):
-    """The episode loop calls the predict and the LLR through their addresses
-    (onboard.kernels); the jitclass and onboard_update call them directly.  Same beliefs,
-    bit for bit, ping after ping, turning (a predict) or not."""
+    """The episode loop and the jitclass call the predict and the LLR through their addresses
+    (onboard.kernels); onboard_update calls them directly.  Same beliefs, bit for bit, ping
+    after ping, turning (a predict) or not."""
     policy = scenario.policy("auto")
     model, direct, through = (onboard_model(scenario, policy), new_state(scenario, policy),
                               new_state(scenario, policy))

@@ -139,11 +139,18 @@ def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, l
 
 
 @inline
-def update_state(model, state, intensity):
-    """:func:`update_belief` of ``state`` with ``model`` and one ping's ``intensity``."""
+def update_state_with(model, state, intensity, predict, measure):
+    """:func:`update_belief` of ``state`` with ``model``, one ping's ``intensity`` and the
+    predict and LLR ``predict``, ``measure`` (the functions, or their :func:`kernels`)."""
     update_belief(state.belief, state.predicted, state.llr, state.scratch, state.llr_scratch,
                   state.level[0], model.motion, model.llr, model.log_odds_limit, intensity,
-                  predict_level_into, llr_into)
+                  predict, measure)
+
+
+@inline
+def update_state(model, state, intensity):
+    """:func:`update_belief` of ``state`` with ``model`` and one ping's ``intensity``."""
+    update_state_with(model, state, intensity, predict_level_into, llr_into)
 
 
 @jit
@@ -174,24 +181,29 @@ def onboard_decide(model, state, heading, x, y, obstacles):
 
 class _Compiled:
     """The onboard step as one compiled object, so that a call from Python unboxes one
-    object (~2 µs) rather than the ~50 arrays of a model and a state (~9 µs)."""
+    object (~2 µs) rather than the ~50 arrays of a model and a state (~9 µs).  It holds the
+    predict and the LLR as :func:`kernels` (called through their addresses, unboxed once, when
+    it is built): called directly, they were optimised again inside its methods, 47–54 s of
+    every process's first step (5.8–6.0 s since; the step itself the same, 2026-12-24)."""
 
-    def __init__(self, model, state, nowhere):
+    def __init__(self, model, state, nowhere, predict, measure):
         self.model = model
         self.state = state
         self.nowhere = nowhere
+        self.predict = predict
+        self.measure = measure
 
     def reset(self):
         reset_state(self.model, self.state)
 
     def update(self, intensity):
-        update_state(self.model, self.state, intensity)
+        update_state_with(self.model, self.state, intensity, self.predict, self.measure)
 
     def decide(self, heading, x, y):
         return decide_with(decide, self.model, self.state, heading, x, y, self.nowhere)
 
     def step(self, intensity, heading, x, y):
-        update_state(self.model, self.state, intensity)
+        update_state_with(self.model, self.state, intensity, self.predict, self.measure)
         return decide_with(decide, self.model, self.state, heading, x, y, self.nowhere)
 
 
@@ -225,9 +237,10 @@ def custom_decide(rule):
 
 
 @functools.cache
-def _compiled_class(model_type, state_type, nowhere_type):
+def _compiled_class(model_type, state_type, nowhere_type, predict_type, measure_type):
     return numba.experimental.jitclass([("model", model_type), ("state", state_type),
-                     ("nowhere", nowhere_type)])(_Compiled)
+                                        ("nowhere", nowhere_type), ("predict", predict_type),
+                                        ("measure", measure_type)])(_Compiled)
 
 
 class OnboardSystem:
@@ -241,7 +254,7 @@ class OnboardSystem:
 
     Its ``step`` is one compiled call: :func:`onboard_update` then
     :func:`onboard_decide`, the functions the episode loop calls.  The first
-    system of a process compiles its object (~15 s); the functions themselves
+    system of a process compiles its object (~6 s); the functions themselves
     come from the on-disk cache.
     """
 
@@ -254,11 +267,14 @@ class OnboardSystem:
         nowhere = obstacle_echoes(Obstacles.none())
         rule = policy_rule(policy)
         if rule is decide:
-            cls = _compiled_class(numba.typeof(model), numba.typeof(state), numba.typeof(nowhere))
-            self._system = cls(model, state, nowhere)
+            predict, measure = kernels(model, state, np.zeros(scenario.simulator.background.shape))
+            cls = _compiled_class(numba.typeof(model), numba.typeof(state), numba.typeof(nowhere),
+                                  numba.typeof(predict), numba.typeof(measure))
+            self._system = cls(model, state, nowhere, predict, measure)
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
+        self._shape = scenario.simulator.background.shape
         self._bodies, self._sides = coverage_tables(scenario.grid,
                                                     scenario.measurement.obstacle_radius_m)
 
@@ -296,12 +312,21 @@ class OnboardSystem:
         area as its navigation estimates it (NaN: unknown, and the expected-loss
         rule then does not weigh leaving the area).
         """
-        return self._system.step(np.ascontiguousarray(intensity, dtype=float),
-                                 float(heading_rad), float(x_m), float(y_m))
+        return self._system.step(self._ping(intensity), float(heading_rad), float(x_m),
+                                 float(y_m))
 
     def update(self, intensity: np.ndarray) -> None:
         """Predict the map with the last command (if any), then the Bayes update with a ping."""
-        self._system.update(np.ascontiguousarray(intensity, dtype=float))
+        self._system.update(self._ping(intensity))
+
+    def _ping(self, intensity) -> np.ndarray:
+        """``intensity`` as the compiled step takes it: float64, C-contiguous, writeable (a
+        copy where it is not), of this sonar's shape (ValueError if not)."""
+        ping = np.require(intensity, dtype=float, requirements=("C", "W"))
+        if ping.shape != self._shape:
+            raise ValueError(f"a ping's intensity has shape {ping.shape}; this sonar's pings "
+                             f"are {self._shape} (beams, range bins)")
+        return ping
 
     def decide(self, heading_rad: float, x_m: float = math.nan, y_m: float = math.nan) -> int:
         """Choose an action for the current map, heading and position (see :meth:`step`) and
