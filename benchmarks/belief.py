@@ -40,6 +40,13 @@
                   ``--ranges``) and optionally the model's own point obstacles in the
                   simulator (``--point-obstacles``): where the likelihood is exact, is the
                   one-ping posterior calibrated, and the filtered belief?
+``collisions``    the density experiment's maps at ``--obstacles`` obstacles (the maps of
+                  ``fewbeam reproduce --seed S``): each sonar's outcomes, and for the
+                  collisions of ``--sonar`` the last ``--last`` pings before them, replayed
+                  through :class:`~fewbeam.onboard.OnboardSystem` (which makes the loop's
+                  decisions to the bit) to print every action's P(C | a) and expected loss,
+                  the action taken, and the obstacles within 35 m (range, bearing off the
+                  heading; ``*`` the one struck).
 
 Since the joint explanation became the default (docs/model.md §4.2), ``vanishing``, ``joint``
 and ``localise`` explain pings with it too; the figures of §4.5 that they printed were the
@@ -55,6 +62,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 
 import numba
 import numpy as np
@@ -620,10 +628,60 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
               f"{np.median(g):+.1f}, smallest {g.min():+.1f})")
 
 
+def collisions(sonar: str, maps: int, seed: int, *, obstacles: int, last: int) -> None:
+    from fewbeam.campaign.experiments import load_experiment
+    from fewbeam.campaign.runner import scenario_for, streams
+    from fewbeam.onboard import OnboardSystem
+
+    e = load_experiment("density")
+    labels = [s.label for s in e.settings]
+    si = labels.index(f"world.n_obstacles = {obstacles}")
+    first = scenario_for(e, si, e.sonars[0])
+    hits = {}
+    for s in e.sonars:
+        sc, outcomes = scenario_for(e, si, s), []
+        policy = sc.policy("auto")
+        for m in range(maps):
+            world = first.obstacles(streams(seed, e.name, m)[0])
+            outcomes.append(run_episode(sc, policy, world, *streams(seed, e.name, m)[1:]).outcome)
+        hits[s.name] = [m for m, o in enumerate(outcomes) if o.name == "COLLISION"]
+        counts = {o.name: outcomes.count(o) for o in sorted(set(outcomes), key=str)}
+        print(f"{s.name}: {counts}; collisions on maps {hits[s.name]}")
+    sc = scenario_for(e, si, fewbeam.sonar.preset(sonar))
+    policy = sc.policy("auto")
+    names = [a.name for a in policy.actions]
+    for m in hits[sonar]:
+        world = first.obstacles(streams(seed, e.name, m)[0])
+        r = run_episode(sc, policy, world, *streams(seed, e.name, m)[1:], record=True)
+        h = r.history
+        ox, oy = np.asarray(world.x_m), np.asarray(world.y_m)
+        end = h["pose"][-1]
+        struck = int(np.argmin(np.hypot(ox - end.x_m, oy - end.y_m)))
+        others = [n for n, maps_hit in hits.items() if m in maps_hit and n != sonar]
+        print(f"map {m}: {sonar} collides at {r.time_s:.1f} s (also: {', '.join(others) or '-'})")
+        onboard = OnboardSystem(sc, policy)
+        for k, (pose, ping) in enumerate(zip(h["pose"], h["ping"], strict=True)):
+            a = onboard.step(ping.intensity, pose.heading_rad, pose.x_m, pose.y_m)
+            if k < r.pings - last:
+                continue
+            near = []
+            for i in range(ox.size):
+                d = math.hypot(ox[i] - pose.x_m, oy[i] - pose.y_m)
+                if d < 35.0:
+                    b = math.degrees(math.atan2(oy[i] - pose.y_m, ox[i] - pose.x_m)
+                                     - pose.heading_rad)
+                    mark = "*" if i == struck else ""
+                    near.append(f"{mark}{d:.0f} m {(b + 180) % 360 - 180:+.0f}°")
+            p = " ".join(f"{v:.2f}" for v in onboard._state.p_actions)
+            loss = " ".join(f"{v:.0f}" for v in onboard._state.risk)
+            print(f"  ping {k:3d} {names[a]:9s} P(C|a) {p}  loss {loss} | {', '.join(near)}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
-                                         "localise", "retention", "oneping", "ghosts"))
+                                         "localise", "retention", "oneping", "ghosts",
+                                         "collisions"))
     parser.add_argument("--sonar", default="three-fan",
                         help="behind-faces, sectors, retention, ghosts: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
@@ -641,8 +699,14 @@ def main() -> int:
                         metavar=("LO", "HI"), help="ghosts: range band, m [10 20]")
     parser.add_argument("--cases", type=int, default=12,
                         help="ghosts: false cell-pings scored with discs [12]")
+    parser.add_argument("--obstacles", type=int, default=10,
+                        help="collisions: the density setting [10]")
+    parser.add_argument("--last", type=int, default=8,
+                        help="collisions: pings shown before each collision [8]")
     args = parser.parse_args()
-    if args.what == "ghosts":
+    if args.what == "collisions":
+        collisions(args.sonar, args.maps, args.seed, obstacles=args.obstacles, last=args.last)
+    elif args.what == "ghosts":
         ghosts(args.sonar, args.maps, args.seed, band=tuple(args.band), cases=args.cases)
     elif args.what == "oneping":
         oneping(args.sonar, args.maps, args.seed, explanation=args.explanation,
