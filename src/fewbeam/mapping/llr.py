@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import FASTMATH, exp_f32, exp_nonpositive_f32, helper, inline, jit, log_f32
+from ..jit import FASTMATH, copy_into, exp_f32, exp_nonpositive_f32, helper, inline, jit, log_f32
 
 # --------------------------------------------------------------------------- measurement
 # Fast compiled per-cell LLR of one ping, for fusing into bigger compiled loops.
@@ -761,8 +761,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
     for s in range(n_sectors):
         for j in range(n_blocks):
             top_of[s, j] = _block_top(gain[s], j, n_rings)
-    n_picks, _ = _grow(0, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own,
-                       gain, top_of, pick, w, arg, res)
+    n_picks, _ = _grow(np.int64(0), x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
+                       body, own, gain, top_of, pick, w, arg, res)
     # exchange moves: the set without each of its first cells (mapped sectors), grown again
     saved = cells[6:10]                 # Λ, Λ̃, ω + Λ̃ and block tops before a trial
     for k in range(n_picks):
@@ -770,11 +770,11 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
         n = pick[1, k]
         if s < 0 or s >= n_mapped:
             continue
-        saved[0] = lam
-        saved[1] = own
-        saved[2] = gain
-        saved[3] = top_of
-        extra_saved[:] = extra
+        copy_into(saved[0], lam)        # (copy_into: a slice assignment compiles a
+        copy_into(saved[1], own)        # formatted shape-mismatch message at every site,
+        copy_into(saved[2], gain)       # ~5 s of the first run's compilation here)
+        copy_into(saved[3], top_of)
+        copy_into(extra_saved, extra)
         _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
         _rewindow(n, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
                   top_of, arg, res)
@@ -787,11 +787,11 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
             pick[0, k] = -1             # left out; still never chosen again
             n_picks = n_more
         else:
-            lam[:] = saved[0]
-            own[:] = saved[1]
-            gain[:] = saved[2]
-            top_of[:] = saved[3]
-            extra[:] = extra_saved
+            copy_into(lam, saved[0])
+            copy_into(own, saved[1])
+            copy_into(gain, saved[2])
+            copy_into(top_of, saved[3])
+            copy_into(extra, extra_saved)
             for j in range(n_picks, n_more):    # (the trial's choices are not the set's)
                 pick[0, j] = -1
     # the cells of S: given S less themselves
