@@ -687,6 +687,27 @@ def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body
     return n_picks, added
 
 
+@inline
+def _copy_rings(saved, lam, own, gain, top_of, lo, hi, direction):
+    """Rings lo ≤ n < hi of Λ, Λ̃, ω + Λ̃ (every sector), and the block tops of the blocks they
+    fall in, from the working arrays into ``saved`` (``direction`` 1) or back (−1)."""
+    for s in range(lam.shape[0]):
+        for n in range(lo, hi):
+            if direction > 0:
+                saved[0, s, n] = lam[s, n]
+                saved[1, s, n] = own[s, n]
+                saved[2, s, n] = gain[s, n]
+            else:
+                lam[s, n] = saved[0, s, n]
+                own[s, n] = saved[1, s, n]
+                gain[s, n] = saved[2, s, n]
+        for j in range(lo // _PICK_BLOCK, (hi - 1) // _PICK_BLOCK + 1):
+            if direction > 0:
+                saved[3, s, j] = top_of[s, j]
+            else:
+                top_of[s, j] = saved[3, s, j]
+
+
 @jit(fastmath=FASTMATH, error_model="numpy")
 def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, cells, pick, w,
                      rwork, r32, work32, log_face, log_body, ring_params, n_mapped, n_front,
@@ -764,17 +785,17 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
     n_picks, _ = _grow(np.int64(0), x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
                        body, own, gain, top_of, pick, w, arg, res)
     # exchange moves: the set without each of its first cells (mapped sectors), grown again
-    saved = cells[6:10]                 # Λ, Λ̃, ω + Λ̃ and block tops before a trial
+    saved = cells[6:10]                 # Λ, Λ̃, ω + Λ̃ and block tops of the set as it stands:
+    copy_into(saved[0], lam)            # a trial changes only the rings within NEIGHBOUR_RINGS
+    copy_into(saved[1], own)            # of the cells it takes out or adds, so only those are
+    copy_into(saved[2], gain)           # put back (rejected) or kept (accepted). (copy_into:
+    copy_into(saved[3], top_of)         # a slice assignment compiles a formatted shape-
+    copy_into(extra_saved, extra)       # mismatch message at every site, ~5 s of compilation)
     for k in range(n_picks):
         s = pick[0, k]
         n = pick[1, k]
         if s < 0 or s >= n_mapped:
             continue
-        copy_into(saved[0], lam)        # (copy_into: a slice assignment compiles a
-        copy_into(saved[1], own)        # formatted shape-mismatch message at every site,
-        copy_into(saved[2], gain)       # ~5 s of the first run's compilation here)
-        copy_into(saved[3], top_of)
-        copy_into(extra_saved, extra)
         _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
         _rewindow(n, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
                   top_of, arg, res)
@@ -783,14 +804,20 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
         change = -(omega[s, n] + own[s, n])
         n_more, added = _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
                               body, own, gain, top_of, pick, w, arg, res)
+        lo = n
+        hi = n
+        for j in range(n_picks, n_more):
+            lo = min(lo, pick[1, j])
+            hi = max(hi, pick[1, j])
+        lo = max(lo - NEIGHBOUR_RINGS, 0)
+        hi = min(hi + NEIGHBOUR_RINGS + 1, n_rings)
         if change + added > 0.0:
             pick[0, k] = -1             # left out; still never chosen again
             n_picks = n_more
+            _copy_rings(saved, lam, own, gain, top_of, lo, hi, 1)
+            copy_into(extra_saved, extra)
         else:
-            copy_into(lam, saved[0])
-            copy_into(own, saved[1])
-            copy_into(gain, saved[2])
-            copy_into(top_of, saved[3])
+            _copy_rings(saved, lam, own, gain, top_of, lo, hi, -1)
             copy_into(extra, extra_saved)
             for j in range(n_picks, n_more):    # (the trial's choices are not the set's)
                 pick[0, j] = -1
