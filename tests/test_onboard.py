@@ -61,8 +61,10 @@ def test_a_read_only_or_other_typed_ping_is_taken_and_a_misshapen_one_refused(sc
         frozen.setflags(write=False)
         assert plain.step(frozen.copy(), 0.0) == other.step(frozen, 0.0)
         np.testing.assert_array_equal(plain.belief, other.belief)
-    other.update(pings[0].astype(np.float32))
     assert plain.belief.max() > 0.5
+    plain.update(pings[0].astype(np.float32).astype(float))
+    other.update(pings[0].astype(np.float32))
+    np.testing.assert_array_equal(plain.belief, other.belief)
     for bad in (pings[0][0], pings[0][:, :10], pings[0][None]):
         with pytest.raises(ValueError, match=r"this sonar's pings are \(\d+, \d+\)"):
             plain.step(bad, 0.0)

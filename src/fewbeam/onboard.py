@@ -266,15 +266,15 @@ class OnboardSystem:
         model, state = onboard_model(scenario, policy), new_state(scenario, policy)
         nowhere = obstacle_echoes(Obstacles.none())
         rule = policy_rule(policy)
+        self._shape = scenario.simulator.background.shape
         if rule is decide:
-            predict, measure = kernels(model, state, np.zeros(scenario.simulator.background.shape))
+            predict, measure = kernels(model, state, np.zeros(self._shape))
             cls = _compiled_class(numba.typeof(model), numba.typeof(state), numba.typeof(nowhere),
                                   numba.typeof(predict), numba.typeof(measure))
             self._system = cls(model, state, nowhere, predict, measure)
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
-        self._shape = scenario.simulator.background.shape
         self._bodies, self._sides = coverage_tables(scenario.grid,
                                                     scenario.measurement.obstacle_radius_m)
 

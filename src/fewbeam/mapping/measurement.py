@@ -410,11 +410,15 @@ class MeasurementModel:
         snr, gather = self._joint_tables
         log_q = self.log_q
 
-        def cell_ell(s, n, extra):
-            idx = gather[:, :, n]
+        def window_ell(lo, hi, extra):
+            """ℓ per (sector, point, ring) of rings lo ≤ n < hi, given the echoes ``extra``."""
+            idx = gather[:, :, lo:hi]
             e = extra[idx]
-            sp = snr[s, :, :, n] / (1.0 + e)
-            return (sp / (1.0 + sp) * (x[idx] / (1.0 + e)) - np.log1p(sp)).sum(axis=1)
+            sp = snr[:, :, :, lo:hi] / (1.0 + e)
+            return (sp / (1.0 + sp) * (x[idx] / (1.0 + e)) - np.log1p(sp)).sum(axis=2)
+
+        def cell_ell(s, n, extra):
+            return window_ell(n, n + 1, extra)[s, :, 0]
 
         extra = np.zeros(x.size)
         lam, body = self._face_and_body(intensity)
@@ -429,11 +433,7 @@ class MeasurementModel:
 
         def rewindow(ring):
             lo, hi = max(ring - NEIGHBOUR_RINGS, 0), min(ring + NEIGHBOUR_RINGS + 1, n_rings)
-            idx = gather[:, :, lo:hi]                                   # cell_ell, every
-            e = extra[idx]                                              # sector and ring
-            sp = snr[:, :, :, lo:hi] / (1.0 + e)                        # of the window
-            ell = (sp / (1.0 + sp) * (x[idx] / (1.0 + e)) - np.log1p(sp)).sum(axis=2)
-            lam[:, lo:hi] = logsumexp(ell, axis=1) - log_q
+            lam[:, lo:hi] = logsumexp(window_ell(lo, hi, extra), axis=1) - log_q
             own[:, lo:hi] = np.logaddexp(self.log_face[:, lo:hi] + lam[:, lo:hi],
                                          body[:, lo:hi])
 
