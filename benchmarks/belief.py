@@ -40,6 +40,12 @@
                   ``--ranges``) and optionally the model's own point obstacles in the
                   simulator (``--point-obstacles``): where the likelihood is exact, is the
                   one-ping posterior calibrated, and the filtered belief?
+``stale``         the centre sector's filtered cell-pings at p ≥ 0.1 in a band (``--band LO
+                  HI``) that no grown disc meets: how many come in a full-rate turn, toward
+                  or away from the nearest obstacle, how far from its disc, its bearing; the
+                  belief they were predicted at and the LLR the ping gave them (replayed
+                  through :class:`~fewbeam.onboard.OnboardSystem`); and, for the same band,
+                  the filtered belief's and the coverage's [0.1, 0.5) bin;
 ``collisions``    the density experiment's maps at ``--obstacles`` obstacles (the maps of
                   ``fewbeam reproduce --seed S``): each sonar's outcomes, and for the
                   collisions of ``--sonar`` the last ``--last`` pings before them, replayed
@@ -628,6 +634,67 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
               f"{np.median(g):+.1f}, smallest {g.min():+.1f})")
 
 
+def stale(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> None:
+    """The centre's false cells at p ≥ 0.1 in a band: turns, geometry, prediction, evidence."""
+    from fewbeam.onboard import OnboardSystem
+
+    lo, hi = band
+    total = false = turning = away = 0
+    gaps, bearings, predicted, llrs = [], [], [], []
+    bins = {"filtered": [0, 0, 0.0], "coverage": [0, 0, 0.0]}     # cell-pings, occupied, Σp
+    for sc, _, history, beliefs, _, phi, dist in _episodes(sonar, maps, seed):
+        grid = sc.grid
+        centre = grid.n_sectors // 2
+        r = grid.ring_centres_m
+        in_band = (r >= lo) & (r < hi)
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
+        turn = np.diff(poses[:, 2], prepend=poses[0, 2])
+        gap = dist[:, :, centre] - grid.cell_length_m          # (pings, obstacles, rings)
+        occupied = (gap <= 0.0).any(axis=1)
+        bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+        covered = coverage(beliefs, bodies, sides)[:, centre]
+        for name, values in (("filtered", beliefs[:, centre]), ("coverage", covered)):
+            cells = (values >= 0.1) & (values < 0.5) & in_band[None, :]
+            bins[name][0] += int(cells.sum())
+            bins[name][1] += int((cells & occupied).sum())
+            bins[name][2] += float(values[cells].sum())
+        onboard = OnboardSystem(sc, sc.policy("auto"))
+        state = onboard._state
+        for k, (pose, ping) in enumerate(zip(history["pose"], history["ping"], strict=True)):
+            onboard.step(ping.intensity, pose.heading_rad, pose.x_m, pose.y_m)
+            cells = np.nonzero((beliefs[k, centre] >= 0.1) & in_band)[0]
+            total += cells.size
+            for n in cells[~occupied[k, cells]]:
+                nearest = int(np.argmin(gap[k, :, n]))
+                false += 1
+                gaps.append(gap[k, nearest, n])
+                bearings.append(math.degrees(phi[k, nearest]))
+                if abs(turn[k]) > full:
+                    turning += 1
+                    away += turn[k] * phi[k, nearest] < 0.0
+                    predicted.append(state.predicted[centre, n])
+                    llrs.append(state.llr[centre, n])
+    print(f"{sonar}, centre sector, {lo:g}–{hi:g} m, {maps} maps of seed {seed}: filtered "
+          f"cell-pings at p ≥ 0.1 {total}, no grown disc meets {false}; of those, in a "
+          f"full-rate turn {turning} (turning away from the nearest obstacle {away})")
+    if false:
+        g, b = np.array(gaps), np.array(bearings)
+        print(f"  gap to the nearest grown disc: median {np.median(g):.1f} m, within 1 m "
+              f"{np.sum(g <= 1.0)}, largest {g.max():.1f} m; its bearing |φ| median "
+              f"{np.median(np.abs(b)):.0f}°, 10–90 % {np.percentile(np.abs(b), 10):.0f}–"
+              f"{np.percentile(np.abs(b), 90):.0f}°")
+    if predicted:
+        q = (10, 50, 90)
+        print("  in the turns, predicted belief " + " / ".join(
+            f"{np.percentile(predicted, v):.3f}" for v in q) + ", LLR " + " / ".join(
+            f"{np.percentile(llrs, v):+.2f}" for v in q) + " nats (10th / 50th / 90th "
+            "percentiles)")
+    for name, (n, k, p_sum) in bins.items():
+        print(f"  {name:8s} [0.1, 0.5): {n} cell-pings, mean p {p_sum / max(n, 1):.3f}, "
+              f"occupied {k / max(n, 1):.3f}")
+
+
 def collisions(sonar: str, maps: int, seed: int, *, obstacles: int, last: int) -> None:
     from fewbeam.campaign.experiments import load_experiment
     from fewbeam.campaign.runner import scenario_for, streams
@@ -681,9 +748,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
                                          "localise", "retention", "oneping", "ghosts",
-                                         "collisions"))
+                                         "stale", "collisions"))
     parser.add_argument("--sonar", default="three-fan",
-                        help="behind-faces, sectors, retention, ghosts: a preset [three-fan]")
+                        help="behind-faces, sectors, retention, ghosts, stale: a preset "
+                        "[three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
@@ -696,7 +764,7 @@ def main() -> int:
     parser.add_argument("--point-obstacles", action="store_true",
                         help="oneping: simulate each obstacle as one point at its nearest point")
     parser.add_argument("--band", type=float, nargs=2, default=(10.0, 20.0),
-                        metavar=("LO", "HI"), help="ghosts: range band, m [10 20]")
+                        metavar=("LO", "HI"), help="ghosts, stale: range band, m [10 20]")
     parser.add_argument("--cases", type=int, default=12,
                         help="ghosts: false cell-pings scored with discs [12]")
     parser.add_argument("--obstacles", type=int, default=10,
@@ -706,6 +774,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.what == "collisions":
         collisions(args.sonar, args.maps, args.seed, obstacles=args.obstacles, last=args.last)
+    elif args.what == "stale":
+        stale(args.sonar, args.maps, args.seed, band=tuple(args.band))
     elif args.what == "ghosts":
         ghosts(args.sonar, args.maps, args.seed, band=tuple(args.band), cases=args.cases)
     elif args.what == "oneping":
