@@ -46,6 +46,13 @@
                   belief they were predicted at and the LLR the ping gave them (replayed
                   through :class:`~fewbeam.onboard.OnboardSystem`); and, for the same band,
                   the filtered belief's and the coverage's [0.1, 0.5) bin;
+``bearing``       a prototype, in an open-loop replay of the recorded pings: a belief that
+                  also keeps each face's bearing within its sector (from the point
+                  likelihoods of the quadrature, where the ping's LLR exceeds
+                  ``--evidence`` nats), carried by the translation and used by the rotation
+                  and, with a bearing spread of ± ``--spread`` quadrature spacings, by the
+                  coverage's lateral term; the calibration rows of today's belief, of the
+                  bearing-carrying rotation, and of both (docs/model.md §4.4);
 ``collisions``    the density experiment's maps at ``--obstacles`` obstacles (the maps of
                   ``fewbeam reproduce --seed S``): each sonar's outcomes, and for the
                   collisions of ``--sonar`` the last ``--last`` pings before them, replayed
@@ -695,6 +702,151 @@ def stale(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> Non
               f"occupied {k / max(n, 1):.3f}")
 
 
+class _BearingBelief:
+    """The prototype of ``bearing``: the belief, and each cell's face bearing (NaN: none)."""
+
+    def __init__(self, sc, policy):
+        self.sc, self.grid, self.model = sc, sc.grid, sc.measurement
+        grid, model = self.grid, self.model
+        self.edges = np.asarray(grid.sector_edges_rad)
+        n_sectors, n_p, n_u = model.quadrature_shape
+        lo, hi = self.edges[:, 0], self.edges[:, 1]
+        self.spacing = (hi - lo) / n_p
+        points = lo[:, None] + (hi - lo)[:, None] * ((np.arange(n_p) + 0.5) / n_p)[None, :]
+        self.point_bearing = np.repeat(points, n_u, axis=1)               # (S, P·U)
+        a, length = model.obstacle_radius_m, grid.cell_length_m
+        # half-angle of a disc's chord one ring behind its nearest point
+        self.half = np.arctan(math.sqrt(2.0 * a * length + length * length)
+                              / grid.ring_centres_m)
+        self.grown = a + length
+        straight = [v for v in range(9) if sc.level_yaw_rate(v) == 0.0][0]
+        self.translation = sc.operator(straight).matrix                    # no entering prior
+        self.steering, self.names = sc.steering(policy), [x.name for x in policy.actions]
+
+    def face_bearing(self, intensity) -> np.ndarray:
+        """(S, N) the mean quadrature bearing of each cell weighted by its point likelihoods."""
+        model = self.model
+        n_sectors, n_p, n_u = model.quadrature_shape
+        x = (intensity * model.inv_background).ravel()
+        taps = x[model.gather]
+        g = model.g.reshape(n_sectors * n_p, n_u, *taps.shape[1:])
+        ell = np.einsum("kutn,utn->kun", g, taps).reshape(n_sectors, n_p * n_u, -1)
+        ell = (ell + model.const)[:self.grid.n_sectors]
+        weight = np.exp(ell - ell.max(axis=1, keepdims=True))
+        weight /= weight.sum(axis=1, keepdims=True)
+        return np.einsum("sqn,sq->sn", weight, self.point_bearing[:self.grid.n_sectors])
+
+    def predict(self, p, bearing, level) -> tuple[np.ndarray, np.ndarray]:
+        """One ping interval: the translation carries belief and (belief-weighted) bearings,
+        the forward step turns a bearing outward, then the rotation by the commanded turn
+        moves a face with a bearing into the sectors its chord overlaps, in proportion."""
+        sc, grid = self.sc, self.grid
+        r = grid.ring_centres_m
+        has = ~np.isnan(bearing)
+        moved = (self.translation @ p.ravel()).reshape(grid.shape)
+        weight = (self.translation @ (p * has).ravel()).reshape(grid.shape)
+        total = (self.translation @ (p * np.where(has, bearing, 0.0)).ravel()).reshape(
+            grid.shape)
+        has = weight > 0.5 * np.maximum(moved, 1e-30)
+        theta = np.where(has, total / np.maximum(weight, 1e-300), 0.0)
+        step = sc.vehicle.surge_m_s * sc.sonar.ping_interval_s
+        theta = np.arctan2(r * np.sin(theta), r * np.cos(theta) - step) - (
+            sc.level_yaw_rate(level) * sc.sonar.ping_interval_s)
+        operator = sc.operator(level)
+        rotation = operator.factors[0]                                      # (S', S, N)
+        out = np.einsum("tsn,sn->tn", rotation, np.where(has, 0.0, moved))
+        carried, carried_w = np.zeros(grid.shape), np.zeros(grid.shape)
+        for s, n in zip(*np.nonzero(has), strict=True):
+            lo, hi = theta[s, n] - self.half[n], theta[s, n] + self.half[n]
+            share = np.clip(np.minimum(hi, self.edges[:, 1]) - np.maximum(lo, self.edges[:, 0]),
+                            0.0, None) / (hi - lo)
+            out[:, n] += moved[s, n] * share
+            carried[:, n] += moved[s, n] * share * theta[s, n]
+            carried_w[:, n] += moved[s, n] * share
+        out = np.clip(out + operator.prior_entering, 1e-12, 1.0 - 1e-12)
+        keep = carried_w > 0.5 * out
+        return out, np.where(keep, carried / np.maximum(carried_w, 1e-300), np.nan)
+
+    def lateral(self, belief, bearing, table, spread) -> np.ndarray:
+        """The coverage's lateral term: faces with a bearing by the geometry of a grown disc
+        at bearings ± ``spread`` quadrature spacings, the others by ``table``."""
+        n_sectors, n = belief.shape
+        nearest = belief.copy()
+        nearest[:, 1:] *= 1.0 - belief[:, :-1]
+        has = ~np.isnan(bearing)
+        out = np.zeros_like(belief)
+        plain = np.where(has, 0.0, nearest)
+        for d in range(min(table.shape[0], n)):
+            np.maximum(out[1:, d:], plain[:-1, :n - d] * table[d, 1:, 0, d:], out=out[1:, d:])
+            np.maximum(out[:-1, d:], plain[1:, :n - d] * table[d, :-1, 1, d:],
+                       out=out[:-1, d:])
+        offsets = np.linspace(-spread, spread, 9)
+        length = self.grid.cell_length_m
+        for s, i in zip(*np.nonzero(has & (nearest > 1e-3)), strict=True):
+            phi = bearing[s, i] + offsets * self.spacing[s]
+            rho = np.full(phi.size, (i + 0.5) * length + self.grown)
+            dist = cal.cell_distance_m(rho[None, :], phi[None, :], self.grid.ring_edges_m,
+                                       self.edges)[0]
+            met = (dist <= self.grown).mean(axis=0)
+            for t in (s - 1, s + 1):
+                if 0 <= t < n_sectors:
+                    np.maximum(out[t], nearest[s, i] * met[t], out=out[t])
+        return out
+
+
+def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float) -> None:
+    """Calibration of a belief that keeps each face's bearing (open-loop prototype)."""
+    from fewbeam.onboard import OnboardSystem
+
+    sc = cal.scenario_of(sonar)
+    policy = sc.policy("auto")
+    grid = sc.grid
+    proto = _BearingBelief(sc, policy)
+    bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    tallies = {"today's belief": cal.Tally.empty(grid),
+               "bearing-carrying rotation": cal.Tally.empty(grid),
+               "and the lateral term from the bearings": cal.Tally.empty(grid)}
+    for map_id in range(maps):
+        map_rng, sensor, motion = cal.streams(seed, cal.STREAMS_EXPERIMENT, map_id)
+        obstacles = sc.obstacles(map_rng)
+        history = run_episode(sc, policy, obstacles, sensor, motion, record=True).history
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        onboard = OnboardSystem(sc, policy)
+        state = onboard._state
+        p = sc.initial_belief().copy()
+        theta = np.full(grid.shape, np.nan)
+        beliefs, lateral = [], []
+        for k, ping in enumerate(history["ping"]):
+            if k:
+                level = int(_level(proto.steering, proto.names.index(history["action"][k - 1]),
+                                   history["pose"][k - 1].heading_rad))
+                p, theta = proto.predict(p, theta, level)
+            state.belief[:] = p
+            state.level[0] = -1                 # predicted here: the update only
+            onboard.update(ping.intensity)
+            p = state.belief.copy()
+            heard = state.llr > evidence
+            theta = np.where(heard, proto.face_bearing(ping.intensity), theta)
+            theta = np.where(p > 1e-3, theta, np.nan)      # a cleared cell forgets its face
+            beliefs.append(p)
+            lateral.append(proto.lateral(p, theta, sides, spread))
+        today = np.stack(history["belief"])
+        mine = np.stack(beliefs)
+        cal.score_pings(tallies["today's belief"], grid, obstacles, poses,
+                        coverage(today, bodies, sides))
+        cal.score_pings(tallies["bearing-carrying rotation"], grid, obstacles, poses,
+                        coverage(mine, bodies, sides))
+        cal.score_pings(tallies["and the lateral term from the bearings"], grid, obstacles,
+                        poses, np.maximum(coverage(mine, bodies), np.stack(lateral)))
+    print(f"{sonar}, {maps} maps of seed {seed}, open-loop replay; evidence {evidence:g} nats, "
+          f"lateral bearing spread ±{spread:g} quadrature spacings")
+    for name, tally in tallies.items():
+        rows = cal.check_rows(sonar, grid, tally)
+        print(f"{name}: {sum(row.ok for row in rows)} of {len(rows)} rows pass")
+        for line in cal.check_table(rows, markdown=False):
+            print("  " + line)
+
+
 def collisions(sonar: str, maps: int, seed: int, *, obstacles: int, last: int) -> None:
     from fewbeam.campaign.experiments import load_experiment
     from fewbeam.campaign.runner import scenario_for, streams
@@ -748,9 +900,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
                                          "localise", "retention", "oneping", "ghosts",
-                                         "stale", "collisions"))
+                                         "stale", "bearing", "collisions"))
     parser.add_argument("--sonar", default="three-fan",
-                        help="behind-faces, sectors, retention, ghosts, stale: a preset "
+                        help="behind-faces, sectors, retention, ghosts, stale, bearing: a preset "
                         "[three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
@@ -767,6 +919,11 @@ def main() -> int:
                         metavar=("LO", "HI"), help="ghosts, stale: range band, m [10 20]")
     parser.add_argument("--cases", type=int, default=12,
                         help="ghosts: false cell-pings scored with discs [12]")
+    parser.add_argument("--evidence", type=float, default=1.0,
+                        help="bearing: LLR above which a ping sets a cell's bearing, nats [1]")
+    parser.add_argument("--spread", type=float, default=0.5,
+                        help="bearing: the lateral term's bearing spread, quadrature "
+                        "spacings [0.5]")
     parser.add_argument("--obstacles", type=int, default=10,
                         help="collisions: the density setting [10]")
     parser.add_argument("--last", type=int, default=8,
@@ -774,6 +931,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.what == "collisions":
         collisions(args.sonar, args.maps, args.seed, obstacles=args.obstacles, last=args.last)
+    elif args.what == "bearing":
+        bearing(args.sonar, args.maps, args.seed, evidence=args.evidence, spread=args.spread)
     elif args.what == "stale":
         stale(args.sonar, args.maps, args.seed, band=tuple(args.band))
     elif args.what == "ghosts":
