@@ -87,6 +87,7 @@ from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
 from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_tables
 from fewbeam.mapping.measurement import BEARING_POINTS, EXPLANATIONS, RANGE_POINTS
+from fewbeam.scenario import YAW_LEVELS
 from fewbeam.world import Obstacles, Pose
 
 FINE_BEARINGS = 16
@@ -646,28 +647,30 @@ def stale(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> Non
     from fewbeam.onboard import OnboardSystem
 
     lo, hi = band
+    sc = cal.scenario_of(sonar)                 # the scenario _episodes runs
+    grid = sc.grid
+    centre = grid.n_sectors // 2
+    r = grid.ring_centres_m
+    in_band = (r >= lo) & (r < hi)
+    full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
+    bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    onboard = OnboardSystem(sc, sc.policy("auto"))
+    state = onboard._state
     total = false = turning = away = 0
     gaps, bearings, predicted, llrs = [], [], [], []
     bins = {"filtered": [0, 0, 0.0], "coverage": [0, 0, 0.0]}     # cell-pings, occupied, Σp
-    for sc, _, history, beliefs, _, phi, dist in _episodes(sonar, maps, seed):
-        grid = sc.grid
-        centre = grid.n_sectors // 2
-        r = grid.ring_centres_m
-        in_band = (r >= lo) & (r < hi)
+    for _, _, history, beliefs, _, phi, dist in _episodes(sonar, maps, seed):
         poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-        full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
         turn = np.diff(poses[:, 2], prepend=poses[0, 2])
         gap = dist[:, :, centre] - grid.cell_length_m          # (pings, obstacles, rings)
         occupied = (gap <= 0.0).any(axis=1)
-        bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
         covered = coverage(beliefs, bodies, sides)[:, centre]
         for name, values in (("filtered", beliefs[:, centre]), ("coverage", covered)):
             cells = (values >= 0.1) & (values < 0.5) & in_band[None, :]
             bins[name][0] += int(cells.sum())
             bins[name][1] += int((cells & occupied).sum())
             bins[name][2] += float(values[cells].sum())
-        onboard = OnboardSystem(sc, sc.policy("auto"))
-        state = onboard._state
+        onboard.reset()
         for k, (pose, ping) in enumerate(zip(history["pose"], history["ping"], strict=True)):
             onboard.step(ping.intensity, pose.heading_rad, pose.x_m, pose.y_m)
             cells = np.nonzero((beliefs[k, centre] >= 0.1) & in_band)[0]
@@ -719,7 +722,7 @@ class _BearingBelief:
         self.half = np.arctan(math.sqrt(2.0 * a * length + length * length)
                               / grid.ring_centres_m)
         self.grown = a + length
-        straight = [v for v in range(9) if sc.level_yaw_rate(v) == 0.0][0]
+        straight = [v for v in range(YAW_LEVELS) if sc.level_yaw_rate(v) == 0.0][0]
         self.translation = sc.operator(straight).matrix                    # no entering prior
         self.steering, self.names = sc.steering(policy), [x.name for x in policy.actions]
 
@@ -803,6 +806,8 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
     grid = sc.grid
     proto = _BearingBelief(sc, policy)
     bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    onboard = OnboardSystem(sc, policy)
+    state = onboard._state
     tallies = {"today's belief": cal.Tally.empty(grid),
                "bearing-carrying rotation": cal.Tally.empty(grid),
                "and the lateral term from the bearings": cal.Tally.empty(grid)}
@@ -811,8 +816,7 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
         obstacles = sc.obstacles(map_rng)
         history = run_episode(sc, policy, obstacles, sensor, motion, record=True).history
         poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-        onboard = OnboardSystem(sc, policy)
-        state = onboard._state
+        onboard.reset()
         p = sc.initial_belief().copy()
         theta = np.full(grid.shape, np.nan)
         beliefs, lateral = [], []
