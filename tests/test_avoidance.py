@@ -11,12 +11,15 @@ from fewbeam.avoidance import (
     AvoidanceConfig,
     ExpectedLossPolicy,
     TrajectoryOccupancy,
+    commitment_time_s,
+    contact_weight,
     heading_error,
     nominal_path,
     return_time_s,
     sample_paths,
     sample_reach,
     steering_yaw_rate,
+    unavoidable_range_m,
 )
 from fewbeam.mapping import PolarGrid
 from fewbeam.scenario import Scenario
@@ -74,6 +77,63 @@ def test_hit_fraction_counts_wide_cells_partly():
     assert np.all(frac.q[1, far] > 0.9)
     # side-sector cells are touched (entry) but only a sliver is swept
     assert np.all(frac.q[[0, 2]][:, far] < 0.5 * np.maximum(entry.q[[0, 2]][:, far], 1e-9) + 0.5)
+
+
+def test_contact_weight_is_one_until_the_commitment_time_then_decays():
+    t = np.array([0.1, 2.0, 4.0, 5.0, 7.0])
+    np.testing.assert_array_equal(contact_weight(t, 4.0, math.inf), 1.0)
+    np.testing.assert_array_equal(contact_weight(t, 4.0, 0.0), [1, 1, 1, 0, 0])
+    np.testing.assert_allclose(contact_weight(t, 4.0, 2.0),
+                               [1, 1, 1, math.exp(-0.5), math.exp(-1.5)], rtol=1e-15)
+
+
+def test_a_full_rate_turn_from_the_unavoidable_range_just_clears_the_obstacle():
+    # a turn of radius R from the origin (heading +x) runs on the circle about (0, R); an
+    # obstacle dead ahead at d_u is clearance + R from its centre
+    surge, rate, clearance = 2.57, 0.15, 3.5
+    d = unavoidable_range_m(clearance_m=clearance, surge_m_s=surge, max_turn_rate_rad_s=rate)
+    radius = surge / rate
+    assert math.hypot(d, radius) - radius == pytest.approx(clearance, rel=1e-12)
+    config = AvoidanceConfig()
+    t = commitment_time_s(config, surge_m_s=surge, max_turn_rate_rad_s=rate,
+                          disc_radius_m=clearance - config.assumed_obstacle_radius_m,
+                          reaction_s=0.5)
+    assert t == pytest.approx(0.5 + d / surge, rel=1e-12)
+
+
+@pytest.mark.parametrize("model", ["entry", "hit-fraction"])
+def test_weighted_occupancy_discounts_only_contacts_after_the_commitment_time(model):
+    kw = dict(disc_radius_m=1.5, surge_m_s=2.5, horizon_s=8.0, model=model,
+              obstacle_radius_m=2.0, commit_s=3.0)
+    full = TrajectoryOccupancy.from_paths(GRID, *paths(0.0), **kw, decay_s=math.inf)
+    occ = TrajectoryOccupancy.from_paths(GRID, *paths(0.0), **kw, decay_s=2.0)
+    np.testing.assert_array_equal(full.weighted_q, full.q)       # no discount: the paper's q
+    np.testing.assert_array_equal(occ.q, full.q)
+    assert occ.outside_area_m2 == full.outside_area_m2
+    assert np.all((occ.weighted_q >= 0.0) & (occ.weighted_q <= occ.q + 1e-15))
+    near = GRID.ring_centres_m < 2.5 * 3.0 * 0.8                 # reached well before 3 s
+    np.testing.assert_allclose(occ.weighted_q[:, near], occ.q[:, near], rtol=1e-12)
+    if model == "entry":
+        # the swept disc is a lateral segment through the vehicle, so every path enters the
+        # centre cells straight ahead (q = 1) when the vehicle reaches their inner edge,
+        # r₁/V after the start, within a step (0.1 s) and the surge spread (4 %)
+        ring = np.flatnonzero((GRID.ring_centres_m > 12.0) & (GRID.ring_centres_m < 17.0))
+        t = (GRID.ring_centres_m[ring] - 0.25) / 2.5
+        assert np.all(occ.q[1, ring] == 1.0)
+        np.testing.assert_allclose(occ.weighted_q[1, ring], np.exp(-(t - 3.0) / 2.0), rtol=0.05)
+
+
+def test_the_expected_loss_rule_reads_the_weighted_occupancy():
+    sc = Scenario.build(preset("three"))
+    c = sc.policy("auto").constants()
+    np.testing.assert_array_equal(c.q_by_error, sc.trajectories.weighted_q.transpose(1, 0, 2))
+    assert np.any(sc.trajectories.weighted_q < sc.trajectories.q)
+    assert sc.trajectories.commit_s == pytest.approx(4.97, abs=0.01)   # 0.5 s + 11.5 m / 5 kn
+    # the paper's sum: every contact within the horizon counts fully
+    paper = Scenario.build(preset("three"), avoidance=AvoidanceConfig(contact_decay_s=math.inf))
+    np.testing.assert_array_equal(paper.trajectories.weighted_q, paper.trajectories.q)
+    single = Scenario.build(preset("single")).policy("auto")   # the reaction rule: unweighted
+    np.testing.assert_array_equal(single.zone_occupancy[:, 0] > 0, single.table.q[0][:, 0] > 0)
 
 
 def test_steering_returns_to_the_goal_heading():

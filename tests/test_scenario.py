@@ -43,7 +43,8 @@ def test_sonars_of_other_beams_share_the_sampled_paths_and_get_their_own_occupan
         fan.grid, a, surge_m_s=v.surge_m_s, surge_std_m_s=v.assumed_surge_std_m_s,
         max_turn_rate_rad_s=v.max_turn_rate_rad_s,
         yaw_rate_std_rad_s=v.assumed_yaw_rate_std_rad_s,
-        disc_radius_m=v.radius_m + a.safety_margin_m,
+        disc_radius_m=v.radius_m + a.safety_margin_m, reaction_s=fan.sonar.ping_interval_s,
         rng=np.random.default_rng(np.random.SeedSequence([0, 0x7A11])))
-    for name in ("q", "outside_area_m2", "progress_m", "reach_m"):
+    assert alone.commit_s == fan.trajectories.commit_s
+    for name in ("q", "weighted_q", "outside_area_m2", "progress_m", "reach_m"):
         np.testing.assert_array_equal(getattr(alone, name), getattr(fan.trajectories, name))

@@ -78,6 +78,11 @@ class AvoidanceConfig:
     clear_probability : P(collision | straight) below which an encounter is over.
     occupancy_model : ``"entry"`` (the paper) or ``"hit-fraction"``, see
         :meth:`TrajectoryOccupancy.from_paths`.
+    contact_decay_s : how the expected-loss rule weighs a contact by when it
+        comes: a path's first entry into a cell at time t counts fully up to
+        the commitment time (:func:`commitment_time_s`) and e^{−(t − t_c)/τ}
+        after it, with τ this value, s; ``inf``: every contact within the
+        horizon counts fully (the paper's sum).
     trajectory_samples : Monte Carlo trajectories per action for q_a.
     trajectory_step_s : time step along each sampled trajectory, s.
     """
@@ -96,6 +101,7 @@ class AvoidanceConfig:
     reversal_cost: float = 50.0
     clear_probability: float = 0.05
     occupancy_model: str = "entry"
+    contact_decay_s: float = 2.0
     trajectory_samples: int = 128
     trajectory_step_s: float = 0.1
 
@@ -118,6 +124,7 @@ class AvoidanceConfig:
         check_range("reversal_cost", self.reversal_cost, 0.0, 1e9)
         check_range("clear_probability", self.clear_probability, 0.0, 1.0)
         check_choice("occupancy_model", self.occupancy_model, OCCUPANCY_MODELS)
+        check_range("contact_decay_s", self.contact_decay_s, 0.0, math.inf, unit=" s")
         check_range("trajectory_samples", self.trajectory_samples, 1, 100000)
         check_range("trajectory_step_s", self.trajectory_step_s, 1e-3, 10.0, unit=" s")
 
@@ -291,16 +298,21 @@ class TrajectoryOccupancy:
     q : (n_sectors, n_rings) probabilities.
     outside_area_m2 : expected area in which an obstacle's centre would hit the path
         where the path lies in no cell (disc + obstacle radius either side), m².
+    weighted_q : (n_sectors, n_rings) the same expectation with each contact
+        weighted by when it comes (:func:`contact_weight`); equal to ``q`` when
+        every weight is 1.
     """
 
     q: np.ndarray
     outside_area_m2: float
+    weighted_q: np.ndarray
 
     @classmethod
     def from_paths(cls, grid: PolarGrid, x, y, heading, *, disc_radius_m: float,
                    surge_m_s: float, horizon_s: float, model: str = "entry",
-                   obstacle_radius_m: float = 0.0) -> TrajectoryOccupancy:
-        """Occupancy of sampled paths (samples, steps).
+                   obstacle_radius_m: float = 0.0, commit_s: float = math.inf,
+                   decay_s: float = math.inf) -> TrajectoryOccupancy:
+        """Occupancy of sampled paths (samples, steps), step k at time (k + 1)·horizon/steps.
 
         ``model = "entry"`` (the paper): q(c) = P(the swept disc enters c) —
         an obstacle anywhere in a cell the path touches counts as a hit.
@@ -310,6 +322,9 @@ class TrajectoryOccupancy:
         measurement model makes; "entry" is its limit for cells small next to
         the swept band.  The band is sampled by lateral offsets at every step,
         each sample standing for (band width / offsets) × (step length) of area.
+        ``weighted_q`` weighs each path's first entry into a cell ("entry"), or
+        each sample of swept area ("hit-fraction"), by :func:`contact_weight` of
+        its time with ``commit_s`` and ``decay_s``.
         """
         samples, steps = x.shape
         half = disc_radius_m + (obstacle_radius_m if model == "hit-fraction" else 0.0)
@@ -323,22 +338,61 @@ class TrajectoryOccupancy:
         py = y[..., None] + offsets * np.cos(heading)[..., None]
         sector, ring = grid.locate(np.hypot(px, py), np.arctan2(py, px))
         flat = np.where(sector >= 0, sector * grid.n_rings + ring, grid.size)
-        flat = flat.reshape(samples, -1)
+        flat = flat.reshape(samples, -1)                        # (samples, steps · offsets)
         outside = float((flat == grid.size).mean())
+        times = (np.arange(steps) + 1.0) * (horizon_s / steps)
+        weight = np.repeat(contact_weight(times, commit_s, decay_s), n_offsets)
+        key = (np.arange(samples)[:, None] * (grid.size + 1) + flat).ravel()
         if model == "entry":
-            hit = np.zeros((samples, grid.size + 1), dtype=bool)
-            hit[np.repeat(np.arange(samples), flat.shape[1]), flat.ravel()] = True
-            q = hit[:, :-1].mean(axis=0)
+            # each path's first entry into each cell: the first of its key in path order
+            first_key, first = np.unique(key, return_index=True)
+            cell = first_key % (grid.size + 1)
+            inside = cell < grid.size
+            q = np.bincount(cell[inside], minlength=grid.size) / samples
+            weighted = np.bincount(cell[inside], weights=weight[first[inside] % flat.shape[1]],
+                                   minlength=grid.size) / samples
         else:
             point_area = (2.0 * half / n_offsets) * (surge_m_s * horizon_s / steps)
-            counts = np.bincount((np.arange(samples)[:, None] * (grid.size + 1) + flat).ravel(),
-                                 minlength=samples * (grid.size + 1))
-            counts = counts.reshape(samples, grid.size + 1)[:, :-1]
-            fraction = np.minimum(counts * point_area / grid.cell_areas_m2().ravel(), 1.0)
-            q = fraction.mean(axis=0)
+            areas = grid.cell_areas_m2().ravel()
+            fractions = []
+            for w in (None, np.broadcast_to(weight, flat.shape).ravel()):
+                counts = np.bincount(key, weights=w, minlength=samples * (grid.size + 1))
+                counts = counts.reshape(samples, grid.size + 1)[:, :-1]
+                fractions.append(np.minimum(counts * point_area / areas, 1.0).mean(axis=0))
+            q, weighted = fractions
         # an obstacle centre within disc + obstacle radius of the path hits it
         swept = 2.0 * (disc_radius_m + obstacle_radius_m) * surge_m_s * horizon_s
-        return cls(q.reshape(grid.shape), swept * outside)
+        return cls(q.reshape(grid.shape), swept * outside, weighted.reshape(grid.shape))
+
+
+def contact_weight(time_s, commit_s: float, decay_s: float):
+    """Weight of a contact ``time_s`` ahead: 1 up to ``commit_s``, e^{−(t − commit_s)/decay_s}
+    after it (``decay_s`` 0: none after it; inf: 1 throughout).  docs/model.md §7."""
+    t = np.asarray(time_s, dtype=float)
+    if math.isinf(decay_s):
+        return np.ones_like(t)
+    late = np.maximum(t - commit_s, 0.0)
+    if decay_s == 0.0:
+        return np.where(late > 0.0, 0.0, 1.0)
+    return np.exp(-late / decay_s)
+
+
+def unavoidable_range_m(*, clearance_m: float, surge_m_s: float,
+                        max_turn_rate_rad_s: float) -> float:
+    """d_u = √(2Rρ + ρ²): the closest range at which a full-rate turn (radius R = V/ω_max)
+    still clears an obstacle dead ahead by ``clearance_m`` = ρ."""
+    turn_radius = surge_m_s / max_turn_rate_rad_s
+    return math.sqrt(2.0 * turn_radius * clearance_m + clearance_m ** 2)
+
+
+def commitment_time_s(config: AvoidanceConfig, *, surge_m_s: float, max_turn_rate_rad_s: float,
+                      disc_radius_m: float, reaction_s: float) -> float:
+    """t_c = reaction + d_u/V: a contact nearer in time than this cannot be escaped by a
+    full-rate turn decided at the next decision (``reaction_s`` later), d_u for the swept
+    disc (``disc_radius_m``: vehicle + margin) and the assumed obstacle; docs/model.md §7."""
+    clearance = config.assumed_obstacle_radius_m + disc_radius_m
+    return reaction_s + unavoidable_range_m(clearance_m=clearance, surge_m_s=surge_m_s,
+                                            max_turn_rate_rad_s=max_turn_rate_rad_s) / surge_m_s
 
 
 @dataclass(frozen=True, eq=False)
@@ -396,9 +450,14 @@ class TrajectoryTable:
 
     ``q[a, k]`` is action a's occupancy (flattened cells) from the tabulated
     heading error ``errors_rad[k]``; turn actions do not depend on it.
+    ``weighted_q`` is the same with each contact weighted by when it comes
+    (:func:`contact_weight`, from ``commit_s`` on), which the expected-loss
+    rule reads.
     """
 
     q: np.ndarray               # (n_actions, n_errors, n_cells)
+    weighted_q: np.ndarray      # (n_actions, n_errors, n_cells)
+    commit_s: float             # the commitment time t_c of the weights, s
     outside_area_m2: np.ndarray  # (n_actions, n_errors)
     progress_m: np.ndarray       # (n_actions, n_errors): mean advance toward the goal over T
     errors_rad: np.ndarray
@@ -407,38 +466,49 @@ class TrajectoryTable:
     @classmethod
     def build(cls, grid: PolarGrid, config: AvoidanceConfig, *, surge_m_s: float,
               surge_std_m_s: float, max_turn_rate_rad_s: float, yaw_rate_std_rad_s: float,
-              disc_radius_m: float, rng: np.random.Generator) -> TrajectoryTable:
-        """Sample the paths (:meth:`TrajectorySamples.draw`) and lay them on ``grid``."""
+              disc_radius_m: float, reaction_s: float,
+              rng: np.random.Generator) -> TrajectoryTable:
+        """Sample the paths (:meth:`TrajectorySamples.draw`) and lay them on ``grid``;
+        ``reaction_s`` (the ping interval) sets the commitment time (:func:`commitment_time_s`)."""
         samples = TrajectorySamples.draw(config, surge_m_s=surge_m_s,
                                          surge_std_m_s=surge_std_m_s,
                                          max_turn_rate_rad_s=max_turn_rate_rad_s,
                                          yaw_rate_std_rad_s=yaw_rate_std_rad_s, rng=rng)
+        commit = commitment_time_s(config, surge_m_s=surge_m_s,
+                                   max_turn_rate_rad_s=max_turn_rate_rad_s,
+                                   disc_radius_m=disc_radius_m, reaction_s=reaction_s)
         return cls.from_samples(grid, config, samples, surge_m_s=surge_m_s,
-                                disc_radius_m=disc_radius_m)
+                                disc_radius_m=disc_radius_m, commit_s=commit)
 
     @classmethod
     def from_samples(cls, grid: PolarGrid, config: AvoidanceConfig,
                      samples: TrajectorySamples, *, surge_m_s: float,
-                     disc_radius_m: float) -> TrajectoryTable:
-        """The occupancies of sampled paths on ``grid``.
+                     disc_radius_m: float, commit_s: float) -> TrajectoryTable:
+        """The occupancies of sampled paths on ``grid``, contacts after ``commit_s`` weighted
+        by :func:`contact_weight` with ``config.contact_decay_s`` in ``weighted_q``.
 
         The paths do not depend on the grid, so sonars that differ only in their
         beams (a design search) share one draw and pay only for this step.
         """
         errors = samples.errors_rad
         q = np.empty((len(config.actions), errors.size, grid.size))
+        weighted = np.empty_like(q)
         outside = np.empty((len(config.actions), errors.size))
         for (a, k), (x, y, h) in samples.paths.items():
             occ = TrajectoryOccupancy.from_paths(
                 grid, x, y, h, disc_radius_m=disc_radius_m, surge_m_s=surge_m_s,
                 horizon_s=config.horizon_s, model=config.occupancy_model,
-                obstacle_radius_m=config.assumed_obstacle_radius_m)
+                obstacle_radius_m=config.assumed_obstacle_radius_m, commit_s=commit_s,
+                decay_s=config.contact_decay_s)
             q[a, k] = occ.q.ravel()
+            weighted[a, k] = occ.weighted_q.ravel()
             outside[a, k] = occ.outside_area_m2
             if config.actions[a].turn != 0.0:
                 q[a, 1:] = q[a, 0]
+                weighted[a, 1:] = weighted[a, 0]
                 outside[a, 1:] = outside[a, 0]
-        return cls(q, outside, samples.progress_m, errors, samples.reach_m)
+        return cls(q, weighted, float(commit_s), outside, samples.progress_m, errors,
+                   samples.reach_m)
 
     def deviation_cost(self, config: AvoidanceConfig, surge_m_s: float) -> np.ndarray:
         """C0 per action and heading error: progress toward the goal lost over the horizon.
@@ -733,7 +803,8 @@ class ExpectedLossPolicy(Policy):
         self.unseen_risk = config.unseen_obstacle_density_per_m2 * table.outside_area_m2  # (A, K)
 
     def _fill(self) -> dict:
-        return dict(q_by_error=self.table.q.transpose(1, 0, 2), deviation=self.deviation.T,
+        return dict(q_by_error=self.table.weighted_q.transpose(1, 0, 2),
+                    deviation=self.deviation.T,
                     unseen=self.unseen_risk.T,
                     reach=self.table.reach_m.transpose(1, 0, 2, 3), area_width=self.area_width_m,
                     signs=np.array([math.copysign(1.0, a.turn) if a.turn else 0.0
@@ -766,8 +837,8 @@ class SingleBeamReactionPolicy(Policy):
         super().__init__(config.actions, config)
         self.table = table
         clearance = config.assumed_obstacle_radius_m + vehicle_radius_m + config.safety_margin_m
-        turn_radius = surge_m_s / max_turn_rate_rad_s
-        self.unavoidable_range_m = math.sqrt(2.0 * turn_radius * clearance + clearance ** 2)
+        self.unavoidable_range_m = unavoidable_range_m(clearance_m=clearance, surge_m_s=surge_m_s,
+                                                       max_turn_rate_rad_s=max_turn_rate_rad_s)
         zone = grid.ring_centres_m < self.unavoidable_range_m + surge_m_s * config.threat_interval_s
         zone = np.broadcast_to(zone[None, :], grid.shape).ravel()
         self.zone_occupancy = table.q[0] * zone[None, :]               # (n_errors, n_cells)

@@ -27,6 +27,7 @@ from .avoidance import (
     Steering,
     TrajectorySamples,
     TrajectoryTable,
+    commitment_time_s,
     level_yaw_rate,
 )
 from .mapping import MeasurementModel, grid_for_sonar
@@ -294,11 +295,15 @@ def _shared_tables(grid, interval_s: float, vehicle: VehicleConfig, avoidance: A
     if tables is None:
         translation = translation_operator(grid, interval_s, vehicle.surge_m_s,
                                            vehicle.assumed_surge_std_m_s)
+        disc = vehicle.radius_m + avoidance.safety_margin_m
         trajectories = TrajectoryTable.from_samples(
             grid, avoidance, _trajectory_samples(vehicle, avoidance, seed),
-            surge_m_s=vehicle.surge_m_s,
-            disc_radius_m=vehicle.radius_m + avoidance.safety_margin_m)
-        for array in (trajectories.q, trajectories.outside_area_m2, trajectories.progress_m,
+            surge_m_s=vehicle.surge_m_s, disc_radius_m=disc,
+            commit_s=commitment_time_s(avoidance, surge_m_s=vehicle.surge_m_s,
+                                       max_turn_rate_rad_s=vehicle.max_turn_rate_rad_s,
+                                       disc_radius_m=disc, reaction_s=interval_s))
+        for array in (trajectories.q, trajectories.weighted_q, trajectories.outside_area_m2,
+                      trajectories.progress_m,
                       trajectories.errors_rad, trajectories.reach_m, translation.data,
                       translation.indices, translation.indptr):
             array.flags.writeable = False           # shared by every scenario that reuses them
