@@ -121,6 +121,15 @@ def test_weighted_occupancy_discounts_only_contacts_after_the_commitment_time(mo
         t = (GRID.ring_centres_m[ring] - 0.25) / 2.5
         assert np.all(occ.q[1, ring] == 1.0)
         np.testing.assert_allclose(occ.weighted_q[1, ring], np.exp(-(t - 3.0) / 2.0), rtol=0.05)
+    else:
+        # the centre cells ahead are swept nearly whole (capped at 1) while the vehicle crosses
+        # them, r₁/V to r₂/V after the start: the discount is the weight over that crossing,
+        # not lost in the cap
+        ring = np.flatnonzero((GRID.ring_centres_m > 12.0) & (GRID.ring_centres_m < 17.0))
+        t = GRID.ring_centres_m[ring] / 2.5
+        assert np.all(occ.q[1, ring] > 0.9)
+        np.testing.assert_allclose(occ.weighted_q[1, ring] / occ.q[1, ring],
+                                   np.exp(-(t - 3.0) / 2.0), rtol=0.05)
 
 
 def test_the_expected_loss_rule_reads_the_weighted_occupancy():
@@ -133,7 +142,9 @@ def test_the_expected_loss_rule_reads_the_weighted_occupancy():
     paper = Scenario.build(preset("three"), avoidance=AvoidanceConfig(contact_decay_s=math.inf))
     np.testing.assert_array_equal(paper.trajectories.weighted_q, paper.trajectories.q)
     single = Scenario.build(preset("single")).policy("auto")   # the reaction rule: unweighted
-    np.testing.assert_array_equal(single.zone_occupancy[:, 0] > 0, single.table.q[0][:, 0] > 0)
+    zone = single.zone_occupancy > 0.0
+    np.testing.assert_array_equal(single.zone_occupancy[zone], single.table.q[0][zone])
+    assert np.any(single.table.weighted_q[0][zone] < single.table.q[0][zone])
 
 
 def test_steering_returns_to_the_goal_heading():

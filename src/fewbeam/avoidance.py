@@ -75,7 +75,8 @@ class AvoidanceConfig:
     steering_gain_per_s : heading-error gain of the straight action, 1/s.
     reversal_cost : extra C0 of turning to the side opposite to the last turn
         of the current encounter (commitment), in metres of travel.
-    clear_probability : P(collision | straight) below which an encounter is over.
+    clear_probability : P(collision | straight) below which an encounter is over (the
+        rule's P, with each contact weighted by when it comes: ``contact_decay_s``).
     occupancy_model : ``"entry"`` (the paper) or ``"hit-fraction"``, see
         :meth:`TrajectoryOccupancy.from_paths`.
     contact_decay_s : how the expected-loss rule weighs a contact by when it
@@ -323,8 +324,9 @@ class TrajectoryOccupancy:
         the swept band.  The band is sampled by lateral offsets at every step,
         each sample standing for (band width / offsets) × (step length) of area.
         ``weighted_q`` weighs each path's first entry into a cell ("entry"), or
-        each sample of swept area ("hit-fraction"), by :func:`contact_weight` of
-        its time with ``commit_s`` and ``decay_s``.
+        each path's fraction of a cell by the mean weight of the samples it
+        sweeps there ("hit-fraction"), by :func:`contact_weight` of their time
+        with ``commit_s`` and ``decay_s``.
         """
         samples, steps = x.shape
         half = disc_radius_m + (obstacle_radius_m if model == "hit-fraction" else 0.0)
@@ -354,12 +356,14 @@ class TrajectoryOccupancy:
         else:
             point_area = (2.0 * half / n_offsets) * (surge_m_s * horizon_s / steps)
             areas = grid.cell_areas_m2().ravel()
-            fractions = []
-            for w in (None, np.broadcast_to(weight, flat.shape).ravel()):
-                counts = np.bincount(key, weights=w, minlength=samples * (grid.size + 1))
-                counts = counts.reshape(samples, grid.size + 1)[:, :-1]
-                fractions.append(np.minimum(counts * point_area / areas, 1.0).mean(axis=0))
-            q, weighted = fractions
+            counts, late = (np.bincount(key, weights=w, minlength=samples * (grid.size + 1))
+                            .reshape(samples, grid.size + 1)[:, :-1]
+                            for w in (None, np.broadcast_to(weight, flat.shape).ravel()))
+            fraction = np.minimum(counts * point_area / areas, 1.0)     # (samples, cells)
+            q = fraction.mean(axis=0)
+            # each path's (capped) fraction of a cell, times the mean weight of its samples there
+            mean_weight = np.divide(late, counts, out=np.zeros_like(late), where=counts > 0)
+            weighted = (fraction * mean_weight).mean(axis=0)
         # an obstacle centre within disc + obstacle radius of the path hits it
         swept = 2.0 * (disc_radius_m + obstacle_radius_m) * surge_m_s * horizon_s
         return cls(q.reshape(grid.shape), swept * outside, weighted.reshape(grid.shape))
