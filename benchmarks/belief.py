@@ -300,12 +300,12 @@ def sectors(sonar: str, maps: int, seed: int) -> None:
     """Reliability of the filtered belief and of the coverage per sector, 20–50 m."""
     sc = cal.scenario_of(sonar)
     grid = sc.grid
-    table, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    table, sides, evidence = coverage_tables(grid, sc.measurement.obstacle_radius_m)
     band = (grid.ring_centres_m >= 20.0) & (grid.ring_centres_m < 50.0)
     bins = ((0.01, 0.1), (0.1, 0.5), (0.5, 0.9), (0.99, 1.0 + 1e-12))
     tally = np.zeros((grid.n_sectors, 3, len(bins), 3))      # (count, occupied, Σp)
     for _, _, _, beliefs, _, _, gap in _episodes(sonar, maps, seed):
-        cov = coverage(beliefs, table, sides)
+        cov = coverage(beliefs, table, sides, evidence)
         occ = (gap <= grid.cell_length_m).any(axis=1)
         for s in range(grid.n_sectors):
             p, c, o = beliefs[:, s, band], cov[:, s, band], occ[:, s, band]
@@ -653,7 +653,7 @@ def stale(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> Non
     r = grid.ring_centres_m
     in_band = (r >= lo) & (r < hi)
     full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
-    bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    bodies, sides, evidence = coverage_tables(grid, sc.measurement.obstacle_radius_m)
     onboard = OnboardSystem(sc, sc.policy("auto"))
     state = onboard._state
     total = false = turning = away = 0
@@ -664,7 +664,7 @@ def stale(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> Non
         turn = np.diff(poses[:, 2], prepend=poses[0, 2])
         gap = dist[:, :, centre] - grid.cell_length_m          # (pings, obstacles, rings)
         occupied = (gap <= 0.0).any(axis=1)
-        covered = coverage(beliefs, bodies, sides)[:, centre]
+        covered = coverage(beliefs, bodies, sides, evidence)[:, centre]
         for name, values in (("filtered", beliefs[:, centre]), ("coverage", covered)):
             cells = (values >= 0.1) & (values < 0.5) & in_band[None, :]
             bins[name][0] += int(cells.sum())
@@ -805,7 +805,7 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
     policy = sc.policy("auto")
     grid = sc.grid
     proto = _BearingBelief(sc, policy)
-    bodies, sides = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    bodies, sides, evidence = coverage_tables(grid, sc.measurement.obstacle_radius_m)
     onboard = OnboardSystem(sc, policy)
     state = onboard._state
     tallies = {"today's belief": cal.Tally.empty(grid),
@@ -837,9 +837,9 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
         today = np.stack(history["belief"])
         mine = np.stack(beliefs)
         cal.score_pings(tallies["today's belief"], grid, obstacles, poses,
-                        coverage(today, bodies, sides))
+                        coverage(today, bodies, sides, evidence))
         cal.score_pings(tallies["bearing-carrying rotation"], grid, obstacles, poses,
-                        coverage(mine, bodies, sides))
+                        coverage(mine, bodies, sides, evidence))
         cal.score_pings(tallies["and the lateral term from the bearings"], grid, obstacles,
                         poses, np.maximum(coverage(mine, bodies), np.stack(lateral)))
     print(f"{sonar}, {maps} maps of seed {seed}, open-loop replay; evidence {evidence:g} nats, "

@@ -275,8 +275,7 @@ class OnboardSystem:
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state
-        self._bodies, self._sides = coverage_tables(scenario.grid,
-                                                    scenario.measurement.obstacle_radius_m)
+        self._tables = coverage_tables(scenario.grid, scenario.measurement.obstacle_radius_m)
 
     def reset(self) -> None:
         """Back to the initial belief, with no command executed yet."""
@@ -292,7 +291,7 @@ class OnboardSystem:
         """P(part of an obstacle covers the cell), shape (n_sectors, n_rings), a new array:
         the belief with the bodies behind believed faces and across sector edges
         (:mod:`fewbeam.mapping.coverage`)."""
-        return coverage(self._state.belief, self._bodies, self._sides)
+        return coverage(self._state.belief, *self._tables)
 
     @property
     def yaw_rate_command_rad_s(self) -> float | None:

@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 
 from fewbeam.campaign.calibration import cell_distance_m
+from fewbeam.mapping import coverage as coverage_module
 from fewbeam.mapping.coverage import (
     body_extent_table,
     coverage,
     coverage_lateral_table,
     coverage_table,
     coverage_tables,
+    lateral_evidence,
     lateral_extent_table,
 )
 from fewbeam.mapping.grid import PolarGrid
@@ -120,11 +122,13 @@ def test_a_run_of_believed_rings_is_one_face_measured_from_its_first_ring():
 
 def test_the_coverage_tables_are_the_grown_disc(fan_grid):
     grown = RADIUS_M + fan_grid.cell_length_m
-    body, lateral = coverage_tables(fan_grid, RADIUS_M)
+    body, lateral, evidence = coverage_tables(fan_grid, RADIUS_M)
     np.testing.assert_array_equal(coverage_table(fan_grid, RADIUS_M), body)
     np.testing.assert_array_equal(body, body_extent_table(fan_grid, grown))
     np.testing.assert_array_equal(coverage_lateral_table(fan_grid, RADIUS_M), lateral)
     np.testing.assert_array_equal(lateral, lateral_extent_table(fan_grid, grown))
+    for mine, theirs in zip(evidence, lateral_evidence(fan_grid, RADIUS_M), strict=True):
+        np.testing.assert_array_equal(mine, theirs)
 
 
 def test_wrong_grid_is_refused(fan_grid):
@@ -178,7 +182,7 @@ def test_lateral_table_has_no_neighbour_beyond_the_fan_and_no_reach_without_a_ra
 @pytest.mark.parametrize("seed", range(3))
 def test_lateral_coverage_only_adds_and_stays_a_probability(fan_grid, seed):
     belief = _random_beliefs(fan_grid, seed)
-    body, lateral = coverage_tables(fan_grid, RADIUS_M)
+    body, lateral, _ = coverage_tables(fan_grid, RADIUS_M)
     with_sides = coverage(belief, body, lateral)
     assert np.all(with_sides >= coverage(belief, body)) and np.all(with_sides <= 1.0)
 
@@ -187,7 +191,7 @@ def test_a_centre_face_covers_the_side_cells_beside_it(fan_grid):
     belief = np.full(fan_grid.shape, 1e-6)
     ring = int(40.0 / fan_grid.cell_length_m)
     belief[1, ring] = 0.99                                      # a face in the centre sector
-    body, lateral = coverage_tables(fan_grid, RADIUS_M)
+    body, lateral, _ = coverage_tables(fan_grid, RADIUS_M)
     cov = coverage(belief, body, lateral)
     for side, k in ((0, 1), (2, 0)):
         np.testing.assert_allclose(cov[side, ring:ring + 5],
@@ -197,3 +201,80 @@ def test_a_centre_face_covers_the_side_cells_beside_it(fan_grid):
     np.testing.assert_array_equal(coverage(belief, body)[1], cov[1])   # the centre: unchanged
     with pytest.raises(ValueError, match="not the same grid"):
         coverage(belief, body, lateral[:, :2])
+
+
+def test_the_evidence_share_is_the_grown_disc_across_the_arc_of_the_narrower(fan_grid):
+    """κ: the grown disc's share of the cell's arc, where the cell's sector is narrower than
+    the neighbour the disc comes from; 0 (the table alone) into the wider sides."""
+    evidence = lateral_evidence(fan_grid, RADIUS_M)
+    grown = RADIUS_M + fan_grid.cell_length_m
+    arc = fan_grid.ring_centres_m * fan_grid.sector_widths_rad[1]
+    for k in (0, 1):
+        np.testing.assert_allclose(evidence.share[1, k], np.minimum(1.0, grown / arc),
+                                   rtol=1e-12)
+    assert np.all(evidence.share[0] == 0.0) and np.all(evidence.share[2] == 0.0)
+    assert evidence.share[1, 0, int(15.0 / fan_grid.cell_length_m)] == 1.0   # 1.9 m of arc
+    assert evidence.share[1, 1, int(40.0 / fan_grid.cell_length_m)] == pytest.approx(
+        grown / (40.0 * 0.1292), rel=0.01)                                  # 5.2 m of arc
+    prior = fan_grid.prior_cells
+    np.testing.assert_allclose(evidence.log_prior_odds, np.log(prior / (1.0 - prior)),
+                               rtol=1e-12)
+    equal = PolarGrid(np.array([[-0.3, -0.1], [-0.1, 0.1], [0.1, 0.3]]), 0.5, 40)
+    assert np.all(lateral_evidence(equal, 1.0).share == 0.0)               # no finer side
+
+
+def _side_face_at(grid, ring, receiving):
+    """A believed side face at ``ring`` of sector 0, the centre at ``receiving`` elsewhere."""
+    belief = np.broadcast_to(np.asarray(receiving, dtype=float), grid.shape).copy()
+    belief[0, :] = 1e-9
+    belief[0, ring] = 0.999
+    return belief
+
+
+def test_a_receiving_cell_at_its_prior_keeps_the_table_and_its_evidence_moves_it(fan_grid):
+    """Bayes' rule with the cell's odds over its prior: at the prior nothing changes; a quiet
+    cell (below its prior) lowers the side face's reach into it, a loud one raises it."""
+    body, lateral, evidence = coverage_tables(fan_grid, RADIUS_M)
+    ring = int(15.0 / fan_grid.cell_length_m)
+    window = slice(ring, ring + 5)
+    prior = fan_grid.prior_cells
+    at_prior = _side_face_at(fan_grid, ring, prior)
+    np.testing.assert_allclose(coverage(at_prior, body, lateral, evidence)[1, window],
+                               coverage(at_prior, body, lateral)[1, window], rtol=1e-9)
+    table_only = coverage(at_prior, body, lateral)[1, window]
+    assert np.all(table_only > 2.0 * prior[1, window])         # the table reaches across
+    quiet = _side_face_at(fan_grid, ring, prior / 100.0)
+    loud = _side_face_at(fan_grid, ring, np.minimum(prior * 30.0, 0.5))
+    low = coverage(quiet, body, lateral, evidence)[1, window]
+    high = coverage(loud, body, lateral, evidence)[1, window]
+    assert np.all(low < table_only) and np.all(high > table_only)
+    # the centre at 15 m has share 1: L's odds are multiplied by the cell's odds over its prior
+    def odds(p):
+        return p / (1.0 - p)
+    np.testing.assert_allclose(odds(low), odds(table_only) * odds(quiet[1, window])
+                               / odds(prior[1, window]), rtol=1e-6)
+    assert np.all(low >= quiet[1, window])                      # never below the cell itself
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_weighed_lateral_coverage_stays_a_probability_between_none_and_the_table(fan_grid,
+                                                                                 seed):
+    belief = _random_beliefs(fan_grid, seed)
+    body, lateral, evidence = coverage_tables(fan_grid, RADIUS_M)
+    weighed = coverage(belief, body, lateral, evidence)
+    assert np.all(np.isfinite(weighed)) and np.all((weighed >= 0.0) & (weighed <= 1.0))
+    assert np.all(weighed >= coverage(belief, body))
+    at_or_below_prior = belief <= fan_grid.prior_cells
+    assert np.all(weighed[at_or_below_prior]
+                  <= coverage(belief, body, lateral)[at_or_below_prior] + 1e-15)
+
+
+def test_a_certain_reach_stays_certain_and_a_wrong_grid_is_refused(fan_grid):
+    reach = np.array([[0.0, 1.0, 0.5]])
+    weighed = coverage_module._weigh_by_evidence(reach, np.full((1, 3), 1e-300),
+                                                 np.full((1, 3), -4.0), np.ones((1, 3)))
+    assert weighed[0, :2].tolist() == [0.0, 1.0] and 0.0 <= weighed[0, 2] < 1e-100
+    body, lateral, evidence = coverage_tables(fan_grid, RADIUS_M)
+    small = PolarGrid(np.array([[-0.1, 0.0], [0.0, 0.3]]), 1.0, fan_grid.n_rings)
+    with pytest.raises(ValueError, match="not the same grid"):
+        coverage(np.zeros(fan_grid.shape), body, lateral, lateral_evidence(small, RADIUS_M))

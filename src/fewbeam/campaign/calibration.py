@@ -280,7 +280,7 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
     sc = scenario_of(spec)
     policy = sc.policy("auto")
     tally = Tally.empty(sc.grid)
-    bodies, sides = coverage_tables(sc.grid, sc.measurement.obstacle_radius_m)
+    tables = coverage_tables(sc.grid, sc.measurement.obstacle_radius_m)
     for map_id in map_ids:
         map_rng, sensor, motion = streams(seed, STREAMS_EXPERIMENT, map_id)
         obstacles = sc.obstacles(map_rng)
@@ -288,7 +288,7 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
         history = result.history
         if history["belief"] and history["belief"][0] is not None:
             poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
-            beliefs = coverage(np.stack(history["belief"]), bodies, sides)
+            beliefs = coverage(np.stack(history["belief"]), *tables)
             score_pings(tally, sc.grid, obstacles, poses, beliefs)
         tally.episodes += 1
         tally.outcomes[str(result.outcome)] = tally.outcomes.get(str(result.outcome), 0) + 1

@@ -51,6 +51,7 @@ returns.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -153,20 +154,57 @@ def coverage_lateral_table(grid: PolarGrid, obstacle_radius_m: float) -> np.ndar
     return lateral_extent_table(grid, float(obstacle_radius_m) + float(grid.cell_length_m))
 
 
-def coverage_tables(grid: PolarGrid, obstacle_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(:func:`coverage_table`, :func:`coverage_lateral_table`): the two tables
-    :func:`coverage` takes, for the event ``fewbeam calibrate`` scores."""
+class LateralEvidence(NamedTuple):
+    """What weighs the lateral term by the receiving cell's own evidence (:func:`coverage`)."""
+
+    log_prior_odds: np.ndarray  # (n_sectors, n_rings) ln(π / (1 − π)) of each cell
+    share: np.ndarray           # (n_sectors, 2, n_rings) κ ∈ [0, 1], the exponent of a cell's
+    #                             evidence against a disc from the neighbour k (as h⊥'s k)
+
+
+def lateral_evidence(grid: PolarGrid, obstacle_radius_m: float) -> LateralEvidence:
+    """The cells' prior log odds, and the share κ of a cell's own evidence in its lateral term.
+
+    κ[s, k, i] = min(1, (a + l) / (r_i·Δθ_s)) where sector s is narrower than its neighbour k,
+    else 0: the largest share of the cell's arc (ring centre r_i, sector width Δθ_s) that the
+    part of a disc grown by one ring length l reaching across the edge can span (its chord
+    lies within a + l of the edge), where the cell's bearing points are finer than the
+    neighbour's, so that its own beam's echo of that part is not explained by the
+    neighbour's face (docs/model.md §4.5).  ``obstacle_radius_m`` is a.
+    """
+    check_range("obstacle_radius_m", obstacle_radius_m, 0.0, 100.0, unit=" m")
+    reach = float(obstacle_radius_m) + float(grid.cell_length_m)
+    widths = np.asarray(grid.sector_widths_rad, dtype=float)
+    n_sectors = widths.size
+    share = np.zeros((n_sectors, 2, grid.n_rings))
+    arc_share = np.minimum(1.0, reach / (grid.ring_centres_m[None, :] * widths[:, None]))
+    for s in range(n_sectors):
+        for k, other in ((0, s - 1), (1, s + 1)):
+            if 0 <= other < n_sectors and widths[s] < widths[other] * (1.0 - 1e-9):
+                share[s, k] = arc_share[s]
+    prior = grid.prior_cells
+    return LateralEvidence(np.log(prior) - np.log1p(-prior), share)
+
+
+def coverage_tables(grid: PolarGrid, obstacle_radius_m: float
+                    ) -> tuple[np.ndarray, np.ndarray, LateralEvidence]:
+    """(:func:`coverage_table`, :func:`coverage_lateral_table`, :func:`lateral_evidence`):
+    what :func:`coverage` takes, for the event ``fewbeam calibrate`` scores."""
     return (coverage_table(grid, obstacle_radius_m),
-            coverage_lateral_table(grid, obstacle_radius_m))
+            coverage_lateral_table(grid, obstacle_radius_m),
+            lateral_evidence(grid, obstacle_radius_m))
 
 
-def coverage(belief: np.ndarray, table: np.ndarray,
-             lateral: np.ndarray | None = None) -> np.ndarray:
+def coverage(belief: np.ndarray, table: np.ndarray, lateral: np.ndarray | None = None,
+             evidence: LateralEvidence | None = None) -> np.ndarray:
     """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with the body table
     ``table`` (:func:`coverage_table`, or :func:`body_extent_table` for another disc).
 
     ``lateral`` (:func:`coverage_lateral_table`; None: not counted) adds the faces of the
-    neighbouring sectors whose discs reach across the edge.
+    neighbouring sectors whose discs reach across the edge; with ``evidence``
+    (:func:`lateral_evidence`; None: the table alone) the largest such term L from each
+    neighbour is weighed by the cell's own evidence, its log odds less its prior's, times
+    its share κ against that neighbour: logit L' = logit L + κ·(logit p − logit π).
 
     Per cell i of a sector: the largest of its own belief p_i; the belief of the ring just
     behind it, p_{i+1} (a disc whose nearest point lies in ring i + 1, grown by one ring
@@ -198,9 +236,29 @@ def coverage(belief: np.ndarray, table: np.ndarray,
         if lateral.shape[1] != belief.shape[-2] or lateral.shape[3] != n:
             raise ValueError(f"belief of cells {belief.shape[-2:]} and a lateral table for "
                              f"{(lateral.shape[1], lateral.shape[3])}: not the same grid")
-        for d in range(min(lateral.shape[0], n)):
-            np.maximum(out[..., 1:, d:], nearest[..., :-1, :n - d] * lateral[d, 1:, 0, d:],
-                       out=out[..., 1:, d:])
-            np.maximum(out[..., :-1, d:], nearest[..., 1:, :n - d] * lateral[d, :-1, 1, d:],
-                       out=out[..., :-1, d:])
+        if evidence is not None and evidence.share.shape != (belief.shape[-2], 2, n):
+            raise ValueError(f"belief of cells {belief.shape[-2:]} and lateral evidence for "
+                             f"{evidence.share.shape[::2]}: not the same grid")
+        for k in (0, 1):                          # the neighbour to starboard, to port
+            here, there = (slice(1, None), slice(None, -1)) if k == 0 else \
+                (slice(None, -1), slice(1, None))
+            reach = np.zeros_like(out)            # the largest L from that neighbour
+            for d in range(min(lateral.shape[0], n)):
+                np.maximum(reach[..., here, d:], nearest[..., there, :n - d]
+                           * lateral[d, here, k, d:], out=reach[..., here, d:])
+            if evidence is not None:
+                reach = _weigh_by_evidence(reach, belief, evidence.log_prior_odds,
+                                           evidence.share[:, k])
+            np.maximum(out, reach, out=out)
     return out
+
+
+def _weigh_by_evidence(reach: np.ndarray, belief: np.ndarray, log_prior_odds: np.ndarray,
+                       share: np.ndarray) -> np.ndarray:
+    """L' = L·e / (L·e + 1 − L), e = exp(κ·(logit p − logit π)): Bayes' rule with the cell's
+    odds over its prior, tempered by its share κ, as the likelihood ratio of its being met."""
+    p = np.clip(belief, 1e-300, 1.0 - 1e-16)
+    log_ratio = share * (np.log(p) - np.log1p(-p) - log_prior_odds)
+    weighed = reach * np.exp(np.clip(log_ratio, -700.0, 700.0))
+    rest = weighed + (1.0 - reach)              # 0 only where L = 1: certain, whatever p
+    return np.divide(weighed, rest, out=np.ones_like(reach), where=rest > 0.0)
