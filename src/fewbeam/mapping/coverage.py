@@ -40,6 +40,12 @@ reached when the span is at least (d − U)·l:
 .. math:: h_s(d, r) = \mathrm{E}_U\Big[\tfrac{w}{w+2a}\,[\,(d-U)l \le 2a\,]
           + \tfrac{2a}{w+2a}\,\sqrt{1 - \big((d-U)l/2a\big)^2}_{+}\Big].
 
+Into a sector narrower than the face's, the lateral term L is weighed by the
+cell's own evidence, logit L' = logit L + κ (logit p − logit π) with κ the
+disc's share of the cell's arc (:func:`lateral_evidence`): there the cell's
+finer bearing points take the echo of the part across the edge, so its quiet
+says the disc does not reach it (docs/model.md §4.5).
+
 The decision does not read the coverage: it sums q·p over the cells its
 sampled paths enter (:mod:`fewbeam.avoidance`), and a coverage would count one
 obstacle once for every ring of its body a path crosses, where the filtered
