@@ -46,6 +46,13 @@
                   belief they were predicted at and the LLR the ping gave them (replayed
                   through :class:`~fewbeam.onboard.OnboardSystem`); and, for the same band,
                   the filtered belief's and the coverage's [0.1, 0.5) bin;
+``confident``     the centre sector's false confident cell-pings in a band (coverage ≥ 0.99,
+                  no grown disc meets them: what check (a) counts): whether the cell itself
+                  or the ring in front of a face makes them, the face's predicted belief and
+                  the ping's LLR there, the nearest obstacle's distance and bearing; and
+                  whether the face stays at ≥ 0.99 when the same ping is explained against
+                  a prediction with the centre at its prior (occupied cell-pings alike,
+                  for comparison);
 ``bearing``       a prototype, in an open-loop replay of the recorded pings: a belief that
                   also keeps each face's bearing within its sector (from the point
                   likelihoods of the quadrature, where the ping's LLR exceeds
@@ -705,6 +712,74 @@ def stale(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> Non
               f"occupied {k / max(n, 1):.3f}")
 
 
+def confident(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> None:
+    """The centre's false confident cells in a band (coverage ≥ 0.99, no grown disc meets
+    them), which check (a) counts: which term of the coverage makes them, how the ping
+    made their face, and whether they stay when the centre is predicted at its prior."""
+    from fewbeam.mapping.llr import llr_into
+    from fewbeam.mapping.update import bayes_update_into
+    from fewbeam.onboard import OnboardSystem, new_state, onboard_model
+
+    lo, hi = band
+    sc = cal.scenario_of(sonar)
+    grid = sc.grid
+    centre = grid.n_sectors // 2
+    in_band = (grid.ring_centres_m >= lo) & (grid.ring_centres_m < hi)
+    full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
+    tables = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    policy = sc.policy("auto")
+    onboard = OnboardSystem(sc, policy)
+    state = onboard._state
+    model, spare = onboard_model(sc, policy), new_state(sc, policy)
+    prior = grid.prior_cells[centre]
+    rows = {True: [], False: []}        # occupied or not: per confident cell-ping
+    for _, _, history, beliefs, _, phi, dist in _episodes(sonar, maps, seed):
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        turn = np.diff(poses[:, 2], prepend=poses[0, 2])
+        gap = dist[:, :, centre] - grid.cell_length_m
+        occupied = (gap <= 0.0).any(axis=1)
+        covered = coverage(beliefs, *tables)[:, centre]
+        onboard.reset()
+        for k, (pose, ping) in enumerate(zip(history["pose"], history["ping"], strict=True)):
+            onboard.step(ping.intensity, pose.heading_rad, pose.x_m, pose.y_m)
+            p = beliefs[k, centre]
+            cells = np.nonzero((covered[k] >= 0.99) & in_band)[0]
+            if not cells.size:
+                continue
+            # the same ping explained against a prediction with the centre at its prior
+            spare.predicted[:] = state.predicted if k else beliefs[0]
+            spare.predicted[centre] = prior
+            llr_into(spare.llr, np.ascontiguousarray(ping.intensity), spare.predicted,
+                     model.llr, spare.llr_scratch)
+            bayes_update_into(spare.belief, spare.predicted, spare.llr, model.log_odds_limit,
+                              spare.scratch)
+            for n in cells:
+                own, front = p[n] >= 0.99, n + 1 < p.size and p[n + 1] >= 0.99
+                face = n if own else n + 1 if front else n
+                nearest = int(np.argmin(gap[k, :, n]))
+                rows[bool(occupied[k, n])].append((
+                    own, front, abs(turn[k]) > full, state.predicted[centre, face],
+                    state.llr[centre, face], gap[k, nearest, n],
+                    abs(math.degrees(phi[k, nearest])), spare.belief[centre, face] >= 0.99))
+    print(f"{sonar}, centre sector, {lo:g}–{hi:g} m, {maps} maps of seed {seed}: coverage ≥ "
+          "0.99 cell-pings, occupied and false")
+    for occ in (True, False):
+        a = np.array(rows[occ], dtype=float).reshape(-1, 8)
+        if not len(a):
+            continue
+
+        def spread(v):
+            return " / ".join(f"{np.percentile(v, q):.3g}" for q in (10, 50, 90))
+        print(f"  {'occupied' if occ else 'false'} {len(a)}: the cell itself {a[:, 0].mean():.2f}, "
+              f"the ring in front of a face {a[:, 1].mean():.2f}, in a full-rate turn "
+              f"{a[:, 2].mean():.2f}")
+        print(f"    their face (10th / 50th / 90th percentiles): predicted p {spread(a[:, 3])}, "
+              f"the ping's LLR {spread(a[:, 4])} nats; the nearest obstacle's grown disc "
+              f"{spread(a[:, 5])} m away, at |φ| {spread(a[:, 6])}°")
+        print(f"    with the centre predicted at its prior, the face stays at ≥ 0.99 in "
+              f"{a[:, 7].mean():.2f}")
+
+
 class _BearingBelief:
     """The prototype of ``bearing``: the belief, and each cell's face bearing (NaN: none)."""
 
@@ -904,7 +979,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
                                          "localise", "retention", "oneping", "ghosts",
-                                         "stale", "bearing", "collisions"))
+                                         "stale", "confident", "bearing", "collisions"))
     parser.add_argument("--sonar", default="three-fan",
                         help="behind-faces, sectors, retention, ghosts, stale, bearing: a preset "
                         "[three-fan]")
@@ -920,7 +995,8 @@ def main() -> int:
     parser.add_argument("--point-obstacles", action="store_true",
                         help="oneping: simulate each obstacle as one point at its nearest point")
     parser.add_argument("--band", type=float, nargs=2, default=(10.0, 20.0),
-                        metavar=("LO", "HI"), help="ghosts, stale: range band, m [10 20]")
+                        metavar=("LO", "HI"),
+                        help="ghosts, stale, confident: range band, m [10 20]")
     parser.add_argument("--cases", type=int, default=12,
                         help="ghosts: false cell-pings scored with discs [12]")
     parser.add_argument("--evidence", type=float, default=1.0,
@@ -939,6 +1015,8 @@ def main() -> int:
         bearing(args.sonar, args.maps, args.seed, evidence=args.evidence, spread=args.spread)
     elif args.what == "stale":
         stale(args.sonar, args.maps, args.seed, band=tuple(args.band))
+    elif args.what == "confident":
+        confident(args.sonar, args.maps, args.seed, band=tuple(args.band))
     elif args.what == "ghosts":
         ghosts(args.sonar, args.maps, args.seed, band=tuple(args.band), cases=args.cases)
     elif args.what == "oneping":
