@@ -527,79 +527,137 @@ def _log_add(a, b):
 @inline
 def _add_echo(extra, weights, rsnr, rgath, s, n, sign):
     """Add (``sign`` = 1) or remove (−1) cell (s, n)'s echo, its points' SNRs weighted by
-    ``weights``, to the background ``extra`` of the bins it enters."""
-    n_q = weights.size
+    ``weights``, to the background ``extra`` of the bins it enters (tap by tap, point by
+    point: the order that fixes each bin's sum)."""
+    n_u = rgath.shape[2]
+    n_p = weights.size // n_u
+    n_sectors = rsnr.shape[2] // weights.size
     for t in range(rsnr.shape[1]):
-        for q in range(n_q):
-            extra[rgath[n, t, q]] += sign * weights[q] * rsnr[n, t, s * n_q + q]
+        for p in range(n_p):
+            for u in range(n_u):
+                extra[rgath[n, t, u]] += (sign * weights[p * n_u + u]
+                                          * rsnr[n, t, (u * n_p + p) * n_sectors + s])
+
+
+_CELL_LANES = 16
+"""Cells per row of the joint explanation's per-cell passes are padded to a multiple of this,
+so that their loops along the cells are vector loops with no remainder."""
+
+
+@inline
+def _cell_row(n_cells):
+    """Length of a row of the per-cell passes of :func:`_lambda_given` for ``n_cells`` cells."""
+    return -(-n_cells // _CELL_LANES) * _CELL_LANES
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
 def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log_q, lam):
     """Λ of the cells (s, n), s_lo ≤ s < s_hi and n_lo ≤ n < n_hi, with the chosen obstacles'
     echoes ``extra`` as part of the background, into ``lam[s, n]``.  Each cell's quadrature
-    log-likelihood ratios are left in ``rwork[1]``, by ring, then sector, then point.
+    log-likelihood ratios are left in ``rwork[1]``: point p·U + u of the window's cell c =
+    (n − n_lo)·(s_hi − s_lo) + s − s_lo at (u·P + p)·L + c, L = ``_cell_row`` of the cells.
 
-    ``rsnr`` is (ring, tap, sector · point), so that a ring's taps are contiguous;
-    ``rgath`` (ring, tap, point) where each is read, the same in every sector.
-    Vectorised: each tap's x'·s'/(1 + s') (x' = x/(1 + e), s' = s/(1 + e)) in one float64
-    pass; every ln(1 + s') in a float32 pass of its own (absolute error
-    < 1e-7·max(1, ln(1 + s')), where the float64 ``log1p`` stays scalar); the log-sum-exp's
-    exponentials likewise.
+    ``rsnr`` is (ring, tap, range point · bearing point · sector), ``rgath`` (ring, tap,
+    range point) where each is read: a ring's taps are contiguous, and the taps of one
+    range point, in every sector and at every bearing, read one bin.  So 1/(1 + e) and
+    x/(1 + e) are taken once per bin and laid out beside the taps (``rwork[2]``,
+    ``rwork[3]``; a window of some sectors only copies its taps too, ``rwork[4]``), and each
+    tap's x'·s'/(1 + s') (x' = x/(1 + e), s' = s/(1 + e)) is one float64 pass over the
+    whole window; every ln(1 + s') is in a float32 pass of its own (absolute error
+    < 1e-7·max(1, ln(1 + s')), where the float64 ``log1p`` stays scalar).  The sums over
+    the taps are then turned to rows of one point each along the cells, so that the
+    log-sum-exp (its largest ℓ, the exponentials, the sum over the points in their order)
+    runs along the cells too: along a cell's eight points the loops are too short for the
+    vector units.
     """
+    n_sectors = lam.shape[0]
     n_taps = rsnr.shape[1]
-    n_q = rgath.shape[2]
-    k_lo = s_lo * n_q
-    width = (s_hi - s_lo) * n_q
+    n_u = rgath.shape[2]
+    n_p = rsnr.shape[2] // (n_u * n_sectors)
+    n_q = n_p * n_u
+    n_s = s_hi - s_lo
+    run = n_p * n_s                     # the window's taps of one range point: one bin
+    width = n_u * run
     n_w = n_hi - n_lo
-    term = rwork[0]
-    acc = rwork[1]
+    n_c = n_w * n_s
+    m = _cell_row(n_c)
+    term = rwork[0]                     # by ring, tap, range point, bearing point, sector
+    acc = rwork[1]                      # ℓ by point, then cell (rows of m)
+    tinv = rwork[2]                     # 1/(1 + e) and x/(1 + e) of each tap's bin
+    txv = rwork[3]
     d32 = r32[0]
     l32 = r32[1]
-    tinv = rwork[2]                     # 1/(1 + e) and x/(1 + e) of each point's tap, tiled
-    txv = rwork[3]                      # over the sectors (a division per bin, not per cell)
-    n_s = s_hi - s_lo
+    whole = n_s == n_sectors            # every sector: the window's taps are contiguous
+    snr = rsnr[n_lo:n_hi].ravel() if whole else rwork[4]
     for i in range(n_w):
         for t in range(n_taps):
-            snr = rsnr[n_lo + i, t]
             gat = rgath[n_lo + i, t]
-            for q in range(n_q):
-                b = gat[q]
+            for u in range(n_u):
+                b = gat[u]
                 iv = 1.0 / (1.0 + extra[b])
                 xv = x[b] * iv
-                for s in range(n_s):
-                    tinv[s * n_q + q] = iv
-                    txv[s * n_q + q] = xv
-            base = (i * n_taps + t) * width
-            for k in range(width):
-                sp = snr[k_lo + k] * tinv[k]
-                d = 1.0 + sp
-                term[base + k] = sp / d * txv[k]
-                d32[base + k] = np.float32(min(d, 1e30))
+                base = ((i * n_taps + t) * n_u + u) * run
+                dst_i = tinv[base:base + run]
+                dst_x = txv[base:base + run]
+                for k in range(run):
+                    dst_i[k] = iv
+                    dst_x[k] = xv
+                if not whole:
+                    for p in range(n_p):
+                        start = (u * n_p + p) * n_sectors + s_lo
+                        src = rsnr[n_lo + i, t, start:start + n_s]
+                        dst = snr[base + p * n_s:base + (p + 1) * n_s]
+                        for k in range(n_s):
+                            dst[k] = src[k]
+    for k in range(n_w * n_taps * width):
+        sp = snr[k] * tinv[k]
+        d = 1.0 + sp
+        term[k] = sp / d * txv[k]
+        d32[k] = np.float32(min(d, 1e30))
     for k in range(n_w * n_taps * width):
         l32[k] = log_f32(d32[k])
+    sums = tinv                         # ℓ by ring, then point, then sector
     for i in range(n_w):
-        dst = i * width
+        dst = sums[i * width:(i + 1) * width]
         for k in range(width):
-            acc[dst + k] = 0.0
+            dst[k] = 0.0
         for t in range(n_taps):
             src = (i * n_taps + t) * width
             for k in range(width):
-                acc[dst + k] += term[src + k] - np.float64(l32[src + k])
-    for c in range(n_w * n_s):
-        top = acc[c * n_q]
-        for q in range(1, n_q):
-            top = max(top, acc[c * n_q + q])
-        term[c] = top
-        for q in range(n_q):
-            d32[c * n_q + q] = np.float32(max(acc[c * n_q + q] - top, -80.0))
-    for k in range(n_w * width):
+                dst[k] += term[src + k] - np.float64(l32[src + k])
+    for i in range(n_w):                # into rows of one point along the cells
+        for r in range(n_q):
+            src = sums[i * width + r * n_s:i * width + (r + 1) * n_s]
+            dst = acc[r * m + i * n_s:r * m + (i + 1) * n_s]
+            for k in range(n_s):
+                dst[k] = src[k]
+    top = term[:m]                      # each cell's largest ℓ
+    row = acc[:m]
+    for c in range(m):
+        top[c] = row[c]
+    for r in range(1, n_q):
+        row = acc[r * m:(r + 1) * m]
+        for c in range(m):
+            top[c] = max(top[c], row[c])
+    for r in range(n_q):
+        row = acc[r * m:(r + 1) * m]
+        dst32 = d32[r * m:(r + 1) * m]
+        for c in range(m):
+            dst32[c] = np.float32(max(row[c] - top[c], -80.0))
+    for k in range(n_q * m):
         l32[k] = exp_nonpositive_f32(d32[k])
-    for c in range(n_w * n_s):
-        tot = 0.0
-        for q in range(n_q):
-            tot += np.float64(l32[c * n_q + q])
-        lam[s_lo + c % n_s, n_lo + c // n_s] = term[c] + math.log(tot) - log_q
+    tot = txv[:m]                       # Σ_q e^{ℓ_q − top}, over the points in their order
+    for c in range(m):
+        tot[c] = 0.0
+    for p in range(n_p):
+        for u in range(n_u):
+            src32 = l32[(u * n_p + p) * m:(u * n_p + p + 1) * m]
+            for c in range(m):
+                tot[c] += np.float64(src32[c])
+    for i in range(n_w):
+        for s in range(n_s):
+            c = i * n_s + s
+            lam[s_lo + s, n_lo + i] = top[c] + math.log(tot[c]) - log_q
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
@@ -641,7 +699,10 @@ def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body
     n_rings = rsnr.shape[0]
     n_blocks = -(-n_rings // _PICK_BLOCK)
     n_q = w.shape[1]
-    vals = rwork[1]
+    n_u = rgath.shape[2]
+    n_p = n_q // n_u
+    vals = rwork[1]                     # the chosen cell's ℓ, point p·U + u at (u·P + p)·L
+    m = _cell_row(1)
     added = 0.0
     while n_picks < MAX_PICKS:
         best = 0.0                      # the first largest, by sector then ring, as a scan
@@ -666,11 +727,13 @@ def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body
                       lam)
         top = -1e300
         for q in range(n_q):
-            top = max(top, vals[q])
+            top = max(top, vals[q * m])
         tot = 0.0
-        for q in range(n_q):
-            w[n_picks, q] = math.exp(max(vals[q] - top, -80.0))
-            tot += w[n_picks, q]
+        for p in range(n_p):
+            for u in range(n_u):
+                q = p * n_u + u
+                w[n_picks, q] = math.exp(max(vals[(u * n_p + p) * m] - top, -80.0))
+                tot += w[n_picks, q]
         # present as a face (its echo) or as the body behind a nearer face (no echo of its
         # own): the echo it adds is the face's, times the face's share of its presence
         a = log_face[bs, bn] + lam[bs, bn]
@@ -860,8 +923,9 @@ class LLRLayout(NamedTuple):
     margin: int                 # leading zeros of a row (taps before bin 0)
     fused: bool                 # which layout
     joint: bool                 # explain each ping jointly (a greedy set of obstacles)
-    rsnr: np.ndarray            # (N, BT, S·Q) SNR of every tap of every point, ring-major
-    rgath: np.ndarray           # (N, BT, Q) where each is read in the padded intensity
+    rsnr: np.ndarray            # (N, BT, U·P·S) SNR of every tap of every point, ring-major
+    rgath: np.ndarray           # (N, BT, U) where each range point's tap is read in the
+    #                             padded intensity (the same at every bearing, in every sector)
 
 
 class LLRScratch(NamedTuple):
@@ -885,8 +949,9 @@ class LLRScratch(NamedTuple):
     #                             copies of Λ, Λ̃, ω + Λ̃ and the block tops before a move
     jpick: np.ndarray           # (2, MAX_PICKS) int64
     jw: np.ndarray              # (MAX_PICKS, Q) echo weights of each pick
-    jwork: np.ndarray           # (4, W·BT·S·Q), W = 2·NEIGHBOUR_RINGS + 1: tap terms, ℓ per
-    #                             point, a tap's 1/(1 + e) and x/(1 + e) tiled over the sectors
+    jwork: np.ndarray           # (5, W·BT·S·Q), W = 2·NEIGHBOUR_RINGS + 1: tap terms, ℓ per
+    #                             point, each tap's 1/(1 + e) and x/(1 + e), and the taps of a
+    #                             window of some sectors (_lambda_given)
     jwork32: np.ndarray         # (2, W·BT·S·Q) float32: 1 + s', its logarithm
 
 
@@ -1165,15 +1230,16 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
     joint = model.explanation == "joint"
     n_q = n_p * n_u
     if joint:                   # the joint explanation's tables (a pairwise model: dummies)
-        snr = (g / np.clip(1.0 - g, 1e-300, None)).reshape(n_sectors, n_q, n_taps, n_rings)
-        rsnr = np.ascontiguousarray(snr.transpose(3, 2, 0, 1)).reshape(n_rings, n_taps,
-                                                                         n_sectors * n_q)
-        jg = np.empty((n_rings, n_taps, n_q), dtype=np.intp)     # the same in every sector
-        for q in range(n_q):
-            flat = model.gather[q % n_u]                             # (BT, N) b·K + k
-            jg[:, :, q] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
-        rgath = jg
-        n_work = (2 * NEIGHBOUR_RINGS + 1) * rsnr.shape[1] * rsnr.shape[2]
+        # the model's rows are (s·P + p)·U + u; here (ring, tap, (u·P + p)·S + s)
+        snr = (g / np.clip(1.0 - g, 1e-300, None)).reshape(n_sectors, n_p, n_u, n_taps, n_rings)
+        rsnr = np.ascontiguousarray(snr.transpose(4, 3, 2, 1, 0)).reshape(n_rings, n_taps,
+                                                                            n_u * n_p * n_sectors)
+        rgath = np.empty((n_rings, n_taps, n_u), dtype=np.intp)  # the same in every sector
+        for u in range(n_u):
+            flat = model.gather[u]                                   # (BT, N) b·K + k
+            rgath[:, :, u] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
+        n_cells = (2 * NEIGHBOUR_RINGS + 1) * n_sectors
+        n_work = max(n_cells * n_taps * n_q, n_q * _cell_row(n_cells))
     else:
         rsnr = np.zeros((1, 1, 1))
         rgath = np.zeros((1, 1, 1), dtype=np.intp)
@@ -1183,7 +1249,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
                          np.zeros((6, n_pad), dtype=np.float32),
                          np.zeros((2, x.size)), np.zeros((10, n_sectors, n_pad)),
                          np.zeros((2, MAX_PICKS), dtype=np.int64), np.zeros((MAX_PICKS, n_q)),
-                         np.zeros((4, n_work)), np.zeros((2, n_work), dtype=np.float32))
+                         np.zeros((5, n_work)), np.zeros((2, n_work), dtype=np.float32))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,
                        np.ascontiguousarray(model.inv_background, dtype=float).ravel(),
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
