@@ -602,13 +602,13 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
                 for k in range(run):
                     dst_i[k] = iv
                     dst_x[k] = xv
-                if not whole:
-                    for p in range(n_p):
-                        start = (u * n_p + p) * n_sectors + s_lo
-                        src = rsnr[n_lo + i, t, start:start + n_s]
-                        dst = snr[base + p * n_s:base + (p + 1) * n_s]
-                        for k in range(n_s):
-                            dst[k] = src[k]
+            if not whole:               # each sector's points, a stride of S apart
+                base = (i * n_taps + t) * width
+                for s in range(n_s):
+                    src = rsnr[n_lo + i, t, s_lo + s::n_sectors]
+                    dst = snr[base + s:base + width:n_s]
+                    for k in range(n_q):
+                        dst[k] = src[k]
     for k in range(n_w * n_taps * width):
         sp = snr[k] * tinv[k]
         d = 1.0 + sp
