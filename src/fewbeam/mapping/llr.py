@@ -529,24 +529,24 @@ def _add_echo(extra, weights, rsnr, rgath, s, n, sign):
     """Add (``sign`` = 1) or remove (−1) cell (s, n)'s echo, its points' SNRs weighted by
     ``weights``, to the background ``extra`` of the bins it enters (tap by tap, point by
     point: the order that fixes each bin's sum)."""
-    n_u = rgath.shape[2]
-    n_p = weights.size // n_u
-    n_sectors = rsnr.shape[2] // weights.size
-    for t in range(rsnr.shape[1]):
+    n_taps, n_u, n_p = rsnr.shape[1:4]
+    for t in range(n_taps):
         for p in range(n_p):
             for u in range(n_u):
-                extra[rgath[n, t, u]] += (sign * weights[p * n_u + u]
-                                          * rsnr[n, t, (u * n_p + p) * n_sectors + s])
+                extra[rgath[n, t, u]] += sign * weights[p * n_u + u] * rsnr[n, t, u, p, s]
 
 
 _CELL_LANES = 16
-"""Cells per row of the joint explanation's per-cell passes are padded to a multiple of this,
-so that their loops along the cells are vector loops with no remainder."""
+"""Rows of the joint explanation's per-cell passes of at least this many cells are padded to
+a multiple of it, so that their loops along the cells are vector loops with no remainder
+(shorter rows, such as one cell's, run as scalar loops, which need no set-up)."""
 
 
 @inline
 def _cell_row(n_cells):
     """Length of a row of the per-cell passes of :func:`_lambda_given` for ``n_cells`` cells."""
+    if n_cells < _CELL_LANES:
+        return n_cells
     return -(-n_cells // _CELL_LANES) * _CELL_LANES
 
 
@@ -557,7 +557,7 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
     log-likelihood ratios are left in ``rwork[1]``: point p·U + u of the window's cell c =
     (n − n_lo)·(s_hi − s_lo) + s − s_lo at (u·P + p)·L + c, L = ``_cell_row`` of the cells.
 
-    ``rsnr`` is (ring, tap, range point · bearing point · sector), ``rgath`` (ring, tap,
+    ``rsnr`` is (ring, tap, range point, bearing point, sector), ``rgath`` (ring, tap,
     range point) where each is read: a ring's taps are contiguous, and the taps of one
     range point, in every sector and at every bearing, read one bin.  So 1/(1 + e) and
     x/(1 + e) are taken once per bin and laid out beside the taps (``rwork[2]``,
@@ -570,10 +570,7 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
     runs along the cells too: along a cell's eight points the loops are too short for the
     vector units.
     """
-    n_sectors = lam.shape[0]
-    n_taps = rsnr.shape[1]
-    n_u = rgath.shape[2]
-    n_p = rsnr.shape[2] // (n_u * n_sectors)
+    n_taps, n_u, n_p, n_sectors = rsnr.shape[1:]
     n_q = n_p * n_u
     n_s = s_hi - s_lo
     run = n_p * n_s                     # the window's taps of one range point: one bin
@@ -605,10 +602,11 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
             if not whole:               # each sector's points, a stride of S apart
                 base = (i * n_taps + t) * width
                 for s in range(n_s):
-                    src = rsnr[n_lo + i, t, s_lo + s::n_sectors]
+                    src = rsnr[n_lo + i, t, :, :, s_lo + s]
                     dst = snr[base + s:base + width:n_s]
-                    for k in range(n_q):
-                        dst[k] = src[k]
+                    for u in range(n_u):
+                        for p in range(n_p):
+                            dst[u * n_p + p] = src[u, p]
     for k in range(n_w * n_taps * width):
         sp = snr[k] * tinv[k]
         d = 1.0 + sp
@@ -627,10 +625,8 @@ def _lambda_given(n_lo, n_hi, s_lo, s_hi, x, extra, rsnr, rgath, rwork, r32, log
                 dst[k] += term[src + k] - np.float64(l32[src + k])
     for i in range(n_w):                # into rows of one point along the cells
         for r in range(n_q):
-            src = sums[i * width + r * n_s:i * width + (r + 1) * n_s]
-            dst = acc[r * m + i * n_s:r * m + (i + 1) * n_s]
             for k in range(n_s):
-                dst[k] = src[k]
+                acc[r * m + i * n_s + k] = sums[i * width + r * n_s + k]
     top = term[:m]                      # each cell's largest ℓ
     row = acc[:m]
     for c in range(m):
@@ -923,7 +919,7 @@ class LLRLayout(NamedTuple):
     margin: int                 # leading zeros of a row (taps before bin 0)
     fused: bool                 # which layout
     joint: bool                 # explain each ping jointly (a greedy set of obstacles)
-    rsnr: np.ndarray            # (N, BT, U·P·S) SNR of every tap of every point, ring-major
+    rsnr: np.ndarray            # (N, BT, U, P, S) SNR of every tap of every point, ring-major
     rgath: np.ndarray           # (N, BT, U) where each range point's tap is read in the
     #                             padded intensity (the same at every bearing, in every sector)
 
@@ -1230,10 +1226,9 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
     joint = model.explanation == "joint"
     n_q = n_p * n_u
     if joint:                   # the joint explanation's tables (a pairwise model: dummies)
-        # the model's rows are (s·P + p)·U + u; here (ring, tap, (u·P + p)·S + s)
+        # the model's rows are (s·P + p)·U + u; here (ring, tap, u, p, s)
         snr = (g / np.clip(1.0 - g, 1e-300, None)).reshape(n_sectors, n_p, n_u, n_taps, n_rings)
-        rsnr = np.ascontiguousarray(snr.transpose(4, 3, 2, 1, 0)).reshape(n_rings, n_taps,
-                                                                            n_u * n_p * n_sectors)
+        rsnr = np.ascontiguousarray(snr.transpose(4, 3, 2, 1, 0))
         rgath = np.empty((n_rings, n_taps, n_u), dtype=np.intp)  # the same in every sector
         for u in range(n_u):
             flat = model.gather[u]                                   # (BT, N) b·K + k
@@ -1241,7 +1236,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         n_cells = (2 * NEIGHBOUR_RINGS + 1) * n_sectors
         n_work = max(n_cells * n_taps * n_q, n_q * _cell_row(n_cells))
     else:
-        rsnr = np.zeros((1, 1, 1))
+        rsnr = np.zeros((1, 1, 1, 1, 1))
         rgath = np.zeros((1, 1, 1), dtype=np.intp)
         n_work = 1
     scratch = LLRScratch(x, taps, taps32, cells32, loudest, loud, ell, rel,
