@@ -42,6 +42,17 @@ from ..jit import FASTMATH, copy_into, exp_f32, exp_nonpositive_f32, helper, inl
 # * the explaining away from per-ring maxima and sums, each cell's own ring summed
 #   over the other sectors directly (no "window less self" cancellation), with
 #   float32 exponentials of non-positive arguments;
+# * the joint explanation (:func:`_explain_jointly`) evaluates the window of rings
+#   about each chosen cell again, given the chosen echoes (:func:`_lambda_given`,
+#   ~35 windows per three-beam ping).  Its tap table is by ring, tap, range point,
+#   bearing point and sector (``rsnr``), so that the taps of one range point read
+#   one bin at every bearing and in every sector: a bin's 1/(1 + e) and x/(1 + e)
+#   are taken once and laid out beside the taps, the window's taps are one flat
+#   float64 pass, and the log-sum-exp over each cell's points runs along the
+#   window's cells, in rows of one point padded to :data:`_CELL_LANES` (along a
+#   cell's 8 points the loops are too short for the vector units).  Each value is
+#   computed by the same operations in the same order as in the per-point loops
+#   this layout replaced, so the LLRs are the same to the bit;
 # * LLVM vectorizes a loop only if the run-time checks that its arrays do not
 #   overlap stay within budget (numba cannot mark arrays ``noalias``); the
 #   fused pass reads 68 rows, so the budget is raised (:data:`ALIAS_CHECKS`), and
