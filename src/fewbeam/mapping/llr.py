@@ -672,7 +672,8 @@ def _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body,
               top_of, arg, res):
     """Λ, Λ̃ (``own``), ω + Λ̃ (``gain``, where not chosen) and the block tops of the cells
     whose taps may share bins with ring ``bn``'s (rings bn ± NEIGHBOUR_RINGS, every sector),
-    given the echoes ``extra``."""
+    given the echoes ``extra``; return the window's rings lo, hi (lo ≤ n < hi), whose cells'
+    quadrature ℓ are left in ``rwork[1]`` (:func:`_lambda_given`)."""
     n_sectors = own.shape[0]
     n_rings = rsnr.shape[0]
     lo = max(bn - NEIGHBOUR_RINGS, 0)
@@ -694,22 +695,30 @@ def _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body,
             own[s, n] = value
         for j in range(lo // _PICK_BLOCK, (hi - 1) // _PICK_BLOCK + 1):
             top_of[s, j] = _block_top(gain[s], j, n_rings)
+    return lo, hi
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
-          top_of, pick, w, arg, res):
+def _grow(n_picks, win_lo, win_hi, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
+          body, own, gain, top_of, pick, w, arg, res):
     """Add to the set (``pick``, ``w`` from entry ``n_picks`` on) the cell of largest ω + Λ̃
     while one is positive, its echo to ``extra``, evaluating again the cells that share its
-    bins; return the set's new size and the sum of the gains added."""
+    bins; return the set's new size and the sum of the gains added.
+
+    ``rwork[1]`` holds the quadrature ℓ given ``extra`` of every sector's cells of rings
+    ``win_lo`` ≤ n < ``win_hi`` (the window last evaluated; none where they are equal): a
+    chosen cell there needs no evaluation of its own for its echo's weights: the window's ℓ
+    are computed by the same operations as the cell's own evaluation (the LLRs are unchanged
+    to the bit).  About a third of the picks of a three-beam ping fall in the last window
+    (8.0 of 25.1 for ``three``, 11.1 of 32.3 for ``three-fan``, 4.7 of 9.9 for ``single``;
+    recorded pings of 5 maps)."""
     n_sectors = own.shape[0]
     n_rings = rsnr.shape[0]
     n_blocks = -(-n_rings // _PICK_BLOCK)
     n_q = w.shape[1]
     n_u = rgath.shape[2]
     n_p = n_q // n_u
-    vals = rwork[1]                     # the chosen cell's ℓ, point p·U + u at (u·P + p)·L
-    m = _cell_row(1)
+    vals = rwork[1]                     # the chosen cell's ℓ, point p·U + u at (u·P + p)·L + c
     added = 0.0
     while n_picks < MAX_PICKS:
         best = 0.0                      # the first largest, by sector then ring, as a scan
@@ -730,16 +739,22 @@ def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body
                 break
         added += best
         # the chosen cell's echo: its points weighted by their likelihood (given S)
-        _lambda_given(bn, bn + 1, np.int64(bs), bs + 1, x, extra, rsnr, rgath, rwork, r32, log_q,
-                      lam)
+        if win_lo <= bn < win_hi:
+            m = _cell_row((win_hi - win_lo) * n_sectors)
+            c = (bn - win_lo) * n_sectors + bs
+        else:
+            _lambda_given(bn, bn + 1, np.int64(bs), bs + 1, x, extra, rsnr, rgath, rwork, r32,
+                          log_q, lam)
+            m = _cell_row(1)
+            c = 0
         top = -1e300
         for q in range(n_q):
-            top = max(top, vals[q * m])
+            top = max(top, vals[q * m + c])
         tot = 0.0
         for p in range(n_p):
             for u in range(n_u):
                 q = p * n_u + u
-                w[n_picks, q] = math.exp(max(vals[(u * n_p + p) * m] - top, -80.0))
+                w[n_picks, q] = math.exp(max(vals[(u * n_p + p) * m + c] - top, -80.0))
                 tot += w[n_picks, q]
         # present as a face (its echo) or as the body behind a nearer face (no echo of its
         # own): the echo it adds is the face's, times the face's share of its presence
@@ -752,8 +767,8 @@ def _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body
         pick[0, n_picks] = bs
         pick[1, n_picks] = bn
         n_picks += 1
-        _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
-                  top_of, arg, res)
+        win_lo, win_hi = _rewindow(bn, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
+                                   body, own, gain, top_of, arg, res)
     return n_picks, added
 
 
@@ -852,8 +867,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
     for s in range(n_sectors):
         for j in range(n_blocks):
             top_of[s, j] = _block_top(gain[s], j, n_rings)
-    n_picks, _ = _grow(np.int64(0), x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
-                       body, own, gain, top_of, pick, w, arg, res)
+    n_picks, _ = _grow(np.int64(0), np.int64(0), np.int64(0), x, extra, rsnr, rgath, rwork, r32,
+                       log_q, lam, log_face, body, own, gain, top_of, pick, w, arg, res)
     # exchange moves: the set without each of its first cells (mapped sectors), grown again
     saved = cells[6:10]                 # Λ, Λ̃, ω + Λ̃ and block tops of the set as it stands:
     copy_into(saved[0], lam)            # a trial changes only the rings within NEIGHBOUR_RINGS
@@ -867,13 +882,13 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
         if s < 0 or s >= n_mapped:
             continue
         _add_echo(extra, w[k], rsnr, rgath, s, n, -1.0)
-        _rewindow(n, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face, body, own, gain,
-                  top_of, arg, res)
+        win_lo, win_hi = _rewindow(n, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
+                                   body, own, gain, top_of, arg, res)
         # the set's log posterior odds against no obstacle is the sum of its gains as they
         # were chosen; without the cell it falls by the cell's gain given the others
         change = -(omega[s, n] + own[s, n])
-        n_more, added = _grow(n_picks, x, extra, rsnr, rgath, rwork, r32, log_q, lam, log_face,
-                              body, own, gain, top_of, pick, w, arg, res)
+        n_more, added = _grow(n_picks, win_lo, win_hi, x, extra, rsnr, rgath, rwork, r32, log_q,
+                              lam, log_face, body, own, gain, top_of, pick, w, arg, res)
         lo = n
         hi = n
         for j in range(n_picks, n_more):
