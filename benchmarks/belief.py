@@ -880,7 +880,7 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
     policy = sc.policy("auto")
     grid = sc.grid
     proto = _BearingBelief(sc, policy)
-    bodies, sides, evidence = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    bodies, sides, own = coverage_tables(grid, sc.measurement.obstacle_radius_m)
     onboard = OnboardSystem(sc, policy)
     state = onboard._state
     tallies = {"today's belief": cal.Tally.empty(grid),
@@ -912,9 +912,9 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
         today = np.stack(history["belief"])
         mine = np.stack(beliefs)
         cal.score_pings(tallies["today's belief"], grid, obstacles, poses,
-                        coverage(today, bodies, sides, evidence))
+                        coverage(today, bodies, sides, own))
         cal.score_pings(tallies["bearing-carrying rotation"], grid, obstacles, poses,
-                        coverage(mine, bodies, sides, evidence))
+                        coverage(mine, bodies, sides, own))
         cal.score_pings(tallies["and the lateral term from the bearings"], grid, obstacles,
                         poses, np.maximum(coverage(mine, bodies), np.stack(lateral)))
     print(f"{sonar}, {maps} maps of seed {seed}, open-loop replay; evidence {evidence:g} nats, "
