@@ -28,7 +28,9 @@
 ``ghosts``        the centre sector's false confident cells (belief ≥ 0.99, no grown disc
                   meets them) in a band (``--band LO HI``): how many have an obstacle's face
                   within 2.5 m of their range on both sides of the centre, against the
-                  occupied confident cells, and how many come in a full-rate turn; then, for
+                  occupied confident cells, how many come in a full-rate turn, and whether
+                  those faces lie in a guard, beyond the guards or only in the side
+                  sectors; then, for
                   up to ``--cases`` of them, sets of discs scored with the vehicle's own
                   disc echo (estimated sea, assumed radius and TS; no fading): the true
                   discs in view against the best alternative with one centre disc in place
@@ -93,7 +95,7 @@ from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
 from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_tables
-from fewbeam.mapping.measurement import BEARING_POINTS, EXPLANATIONS, RANGE_POINTS
+from fewbeam.mapping.measurement import BEARING_POINTS, EXPLANATIONS, GUARD_SPAN_DEG, RANGE_POINTS
 from fewbeam.scenario import YAW_LEVELS
 from fewbeam.world import Obstacles, Pose
 
@@ -568,6 +570,8 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
     """The centre's false confident cells: two-sided, in turns, and what discs would say."""
     lo, hi = band
     counts = {"false": [0, 0, 0], "occupied": [0, 0, 0]}    # both sides, full turn, all
+    # where the faces beside the centre lie: a guard, beyond the guards, the side sectors only
+    where = {"false": [0, 0, 0], "occupied": [0, 0, 0]}
     margins, first, extra_centre, side_given_centre = [], [], [], []
     for sc, obstacles, history, beliefs, rho, phi, dist in _episodes(sonar, maps, seed):
         grid = sc.grid
@@ -587,6 +591,12 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
             sides = near & ~((phi[p] > e_lo) & (phi[p] < e_hi))
             both = bool(np.any(sides & (phi[p] <= e_lo)) and np.any(sides & (phi[p] >= e_hi)))
             counts[kind][0] += both
+            off = np.abs((phi[p, sides] + math.pi) % (2.0 * math.pi) - math.pi)
+            fan_edge = float(np.abs(grid.sector_edges_rad).max())
+            guard = (off > fan_edge) & (off <= fan_edge + math.radians(GUARD_SPAN_DEG))
+            where[kind][0] += bool(guard.any())
+            where[kind][1] += bool(np.any(off > fan_edge + math.radians(GUARD_SPAN_DEG)))
+            where[kind][2] += bool(off.size and np.all(off <= fan_edge))
             counts[kind][1] += bool(turn[p])
             counts[kind][2] += 1
             if kind == "occupied" or len(margins) >= cases or p - last < 3 or not sides.any():
@@ -635,6 +645,9 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
         print(f"  {kind:8s} {total:6d}: a face within {GHOST_NEAR_M} m of the range on both "
               f"sides {both} ({both / max(total, 1):.0%}); in a full-rate turn {turning} "
               f"({turning / max(total, 1):.0%})")
+        in_guard, beyond, fan_only = where[kind]
+        print(f"  {'':8s} {'':6s}  of the faces beside the centre: one in a guard {in_guard}, "
+              f"beyond the guards {beyond}, all in the side sectors {fan_only}")
     if margins:
         m, f = np.array(margins), np.array(first)
         print(f"  discs, {len(m)} false cell-pings: the true discs beat the best centre-disc "
