@@ -583,6 +583,8 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
         full = FULL_TURN * sc.vehicle.max_turn_rate_rad_s * sc.sonar.ping_interval_s
         turn = np.abs(np.diff(poses[:, 2], prepend=poses[0, 2])) > full
         face = rho - obstacles.radius_m[None, :]
+        fan_edge = float(np.abs(grid.sector_edges_rad).max())
+        guard_edge = fan_edge + math.radians(GUARD_SPAN_DEG)
         last = -10
         for p, n in zip(*np.nonzero((beliefs[:, centre] >= 0.99) & in_band[None, :]),
                         strict=True):
@@ -592,10 +594,8 @@ def ghosts(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
             both = bool(np.any(sides & (phi[p] <= e_lo)) and np.any(sides & (phi[p] >= e_hi)))
             counts[kind][0] += both
             off = np.abs((phi[p, sides] + math.pi) % (2.0 * math.pi) - math.pi)
-            fan_edge = float(np.abs(grid.sector_edges_rad).max())
-            guard = (off > fan_edge) & (off <= fan_edge + math.radians(GUARD_SPAN_DEG))
-            where[kind][0] += bool(guard.any())
-            where[kind][1] += bool(np.any(off > fan_edge + math.radians(GUARD_SPAN_DEG)))
+            where[kind][0] += bool(np.any((off > fan_edge) & (off <= guard_edge)))
+            where[kind][1] += bool(np.any(off > guard_edge))
             where[kind][2] += bool(off.size and np.all(off <= fan_edge))
             counts[kind][1] += bool(turn[p])
             counts[kind][2] += 1

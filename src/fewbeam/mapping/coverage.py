@@ -63,6 +63,7 @@ import numpy as np
 
 from .._validate import check_range
 from .grid import PolarGrid
+from .update import logit
 
 UNIFORM_POINTS = 16
 """Midpoint quadrature over the face's offset U within its ring."""
@@ -188,8 +189,7 @@ def lateral_evidence(grid: PolarGrid, obstacle_radius_m: float) -> LateralEviden
         for k, other in ((0, s - 1), (1, s + 1)):
             if 0 <= other < n_sectors and widths[s] < widths[other] * (1.0 - 1e-9):
                 share[s, k] = arc_share[s]
-    prior = grid.prior_cells
-    return LateralEvidence(np.log(prior) - np.log1p(-prior), share)
+    return LateralEvidence(logit(grid.prior_cells), share)
 
 
 def coverage_tables(grid: PolarGrid, obstacle_radius_m: float
@@ -263,7 +263,7 @@ def _weigh_by_evidence(reach: np.ndarray, belief: np.ndarray, log_prior_odds: np
                        share: np.ndarray) -> np.ndarray:
     """L' = L·e / (L·e + 1 − L), e = exp(κ·(logit p − logit π)): Bayes' rule with the cell's
     odds over its prior, tempered by its share κ, as the likelihood ratio of its being met."""
-    p = np.clip(belief, 1e-300, 1.0 - 1e-16)
+    p = np.clip(belief, 1e-300, 1.0 - 1e-16)           # (wider than logit's: any input)
     log_ratio = share * (np.log(p) - np.log1p(-p) - log_prior_odds)
     weighed = reach * np.exp(np.clip(log_ratio, -700.0, 700.0))
     rest = weighed + (1.0 - reach)              # 0 only where L = 1: certain, whatever p
