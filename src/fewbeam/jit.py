@@ -105,11 +105,13 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
         numba.core.caching.CacheImpl._locator_classes.insert(0, _locator)
 
 
-FIRST_RUN_S = 35
-"""About how long the first run on a machine compiles: 35–36 s for the episode loop with an
-empty cache on this 2-core machine (AMD EPYC; 43–44 s in a slower hour, when d83b6fc took
-63–65 s), since the loop calls the ping, the predict and its layout's own LLR through their
-addresses (:class:`Kernel`, ``llr.llr_kernel``); 51–52 s before, on the same machine."""
+FIRST_RUN_S = 50
+"""About how long the first run on a machine compiles: 45–53 s for the episode loop with an
+empty cache on this 2-core machine (AMD EPYC; ``warm_up``, three runs on 2026-12-24), of
+which the LLR kernel with the joint explanation takes about 27 s.  It was 35–36 s on
+2026-12-23, before the exchange moves landed; the loop calls the ping, the predict and its
+layout's own LLR through their addresses (:class:`Kernel`, ``llr.llr_kernel``), without
+which it took 51–52 s then."""
 
 
 @contextlib.contextmanager
