@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fewbeam.episode import run_episode
+from fewbeam.episode import _cores, _LLRHelper, run_episode
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
 from fewbeam.world import Obstacles, WorldConfig
@@ -119,3 +119,25 @@ def test_time_limit_is_a_multiple_of_transit_time(scenarios):
     sc = scenarios["single"]
     assert sc.time_limit_s == pytest.approx(3.0 * 100.0 / sc.vehicle.surge_m_s)
     assert math.isfinite(sc.time_limit_s)
+
+
+def test_the_warm_up_helper_compiles_or_loads_the_llr_kernel_in_a_process_of_its_own():
+    """The helper process that ``warm_up`` starts on a first run: it must import fewbeam from
+    where this process did, and end cleanly (here it loads the kernel the session compiled)."""
+    helper = _LLRHelper()
+    helper.start()
+    process = helper._process
+    if _cores() < 2:
+        assert process is None
+        return
+    helper.wait()
+    assert process.returncode == 0
+    helper.start()                      # after wait nothing starts it again
+    assert helper._process is process
+
+
+def test_a_warm_up_helper_that_was_waited_for_never_starts():
+    helper = _LLRHelper()
+    helper.wait()
+    helper.start()
+    assert helper._process is None

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import io
 import pickle
+import time
 
 import numba
 import numpy as np
 
-from fewbeam.jit import Kernel
+from fewbeam.jit import Kernel, compilation_notice
 
 
 @numba.njit
@@ -74,3 +76,21 @@ def test_a_pickled_kernel_finds_its_address_again():
     np.testing.assert_array_equal(out, [1.0, 3.0, 6.0, 9.0])
     kernel(out, x, 2.0)                         # and from Python, the dispatcher itself
     np.testing.assert_array_equal(out, [0.0, 2.0, 4.0, 6.0])
+
+
+def test_the_compilation_notice_is_silent_when_the_block_is_quick():
+    stream, called = io.StringIO(), []
+    with compilation_notice(stream, after_s=0.5, on_compiling=lambda: called.append(1)):
+        pass
+    assert stream.getvalue() == "" and called == []
+
+
+def test_the_compilation_notice_says_so_once_a_block_takes_long_and_calls_back_once():
+    stream, called = io.StringIO(), []
+    with compilation_notice(stream, after_s=0.01, every_s=0.05, expected_s=35,
+                            on_compiling=lambda: called.append(1)):
+        time.sleep(0.2)
+    text = stream.getvalue()
+    assert "compiling fewbeam's kernels" in text and "about 35 s" in text
+    assert "still compiling" in text and "compiled in" in text
+    assert called == [1]

@@ -24,17 +24,29 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import subprocess
+import sys
 import threading
 import weakref
 from dataclasses import dataclass
 from enum import StrEnum
+from pathlib import Path
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from .avoidance import builtin_rule, command_level, decide, level_yaw_rate, policy_rule
-from .jit import Kernel, compilation_notice, copy_into, inline, jit
+from .jit import (
+    FIRST_RUN_PARALLEL_S,
+    FIRST_RUN_S,
+    Kernel,
+    compilation_notice,
+    copy_into,
+    inline,
+    jit,
+)
 from .onboard import kernels, new_state, onboard_model, reset_state, update_belief
 from .scenario import POLICIES, Scenario
 from .sonar import Ping, obstacle_echoes, ping_into, preset
@@ -326,15 +338,96 @@ def _history(history: History, pings: int, policy, sim) -> dict:
             "positions": [history.positions[k].copy() for k in range(pings)]}
 
 
+def _warm_up_scenario() -> Scenario:
+    return Scenario.build(preset("single"), world=WorldConfig(n_obstacles=0))
+
+
+def _compile_loop(scenario: Scenario, policy) -> None:
+    """Compile (or load) ``policy``'s episode loop and its ping and predict kernels without
+    running it: everything but the LLR kernel, which the loop calls through its address."""
+    loop, head, model, state, tail, empty, compiled = _inputs(scenario, policy)
+    rng = np.random.default_rng(0)
+    args = (*head, obstacle_echoes(scenario.obstacles(0)), model, state, *tail, empty, rng, rng,
+            *compiled)
+    loop.compile(tuple(numba.typeof(a) for a in args))
+    for kernel in compiled[:-1]:
+        kernel.__wrapper_address__()
+
+
+def _compile_llr() -> None:
+    """Compile the warm-up scenario's LLR kernel into the on-disk cache (the helper process
+    of :func:`warm_up`)."""
+    sc = _warm_up_scenario()
+    policy = sc.policy("auto")
+    model, state = onboard_model(sc, policy), new_state(sc, policy)
+    kernels(model, state, np.zeros(sc.simulator.tables.background.shape))[1] \
+        .__wrapper_address__()
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
+        (os.cpu_count() or 1)
+
+
+class _LLRHelper:
+    """A second process that compiles the LLR kernel (more than half of the first run's
+    compilation) into the on-disk cache while this one compiles the rest.
+
+    Started by :func:`~fewbeam.jit.compilation_notice` once it sees that the warm-up compiles
+    rather than loads the cache, and only with two cores or more; :meth:`wait` ends it, after
+    which nothing starts it.  If it fails, this process compiles the kernel itself.
+    """
+
+    def __init__(self):
+        self._process = None
+        self._closed = False
+        self._lock = threading.Lock()
+
+    def start(self) -> None:
+        with self._lock:
+            if self._closed or self._process is not None or _cores() < 2:
+                return
+            root = str(Path(__file__).resolve().parents[1])      # where fewbeam is imported from
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+                [root] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
+            try:
+                self._process = subprocess.Popen(
+                    [sys.executable, "-c", "from fewbeam.episode import _compile_llr; "
+                     "_compile_llr()"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL, env=env)
+            except OSError:
+                pass
+
+    def wait(self, *, kill: bool = False) -> None:
+        with self._lock:
+            self._closed = True
+            process = self._process
+        if process is not None:
+            if kill:
+                process.kill()
+            process.wait()
+
+
 def warm_up() -> None:
     """Compile the episode loop of the built-in rules, or load it from the on-disk cache.
 
     The first run on a machine compiles (:data:`fewbeam.jit.FIRST_RUN_S`) and
     says so while it does; a campaign calls this before it starts its workers,
-    so that they load the cache instead of each compiling it again.
+    so that they load the cache instead of each compiling it again.  With two
+    cores or more, a second process compiles the LLR kernel meanwhile
+    (:class:`_LLRHelper`; :data:`fewbeam.jit.FIRST_RUN_PARALLEL_S`).
     """
-    sc = Scenario.build(preset("single"), world=WorldConfig(n_obstacles=0))
-    with compilation_notice():
+    sc = _warm_up_scenario()
+    helper = _LLRHelper()
+    expected = FIRST_RUN_S if _cores() < 2 else FIRST_RUN_PARALLEL_S
+    with compilation_notice(on_compiling=helper.start, expected_s=expected):
+        try:
+            for name in ("auto", "oracle"):
+                _compile_loop(sc, sc.policy(name))
+        except BaseException:
+            helper.wait(kill=True)
+            raise
+        helper.wait()
         for name in ("auto", "oracle"):
             run_episode(sc, sc.policy(name), sc.obstacles(0), np.random.default_rng(0),
                         np.random.default_rng(1), record=True)

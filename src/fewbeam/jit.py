@@ -106,21 +106,28 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
 
 
 FIRST_RUN_S = 50
-"""About how long the first run on a machine compiles: 45–53 s for the episode loop with an
-empty cache on this 2-core machine (AMD EPYC; ``warm_up``, three runs on 2026-12-24), of
-which the LLR kernel with the joint explanation takes about 27 s.  It was 35–36 s on
-2026-12-23, before the exchange moves landed; the loop calls the ping, the predict and its
-layout's own LLR through their addresses (:class:`Kernel`, ``llr.llr_kernel``), without
-which it took 51–52 s then."""
+"""About how long the first run on a machine of one core compiles: 45–53 s for the episode
+loop with an empty cache on this 2-core machine when one process compiles it all (AMD EPYC;
+``warm_up``, three runs on 2026-12-24), of which the LLR kernel with the joint explanation
+takes about 27 s.  It was 35–36 s on 2026-12-23, before the exchange moves landed; the loop
+calls the ping, the predict and its layout's own LLR through their addresses
+(:class:`Kernel`, ``llr.llr_kernel``), without which it took 51–52 s then."""
+
+FIRST_RUN_PARALLEL_S = 35
+"""The same with two cores or more, where ``warm_up`` compiles the LLR kernel in a second
+process meanwhile: 28–39 s on this machine (three runs, 2026-12-24)."""
 
 
 @contextlib.contextmanager
-def compilation_notice(stream=None, *, after_s: float = 2.0, every_s: float = 8.0):
+def compilation_notice(stream=None, *, after_s: float = 2.0, every_s: float = 8.0,
+                       on_compiling=None, expected_s: float = FIRST_RUN_S):
     """Say what is happening while a call compiles fewbeam's kernels (the first run only).
 
     Prints nothing if the block ends within ``after_s`` (the kernels came from
     the on-disk cache); otherwise a line saying that it compiles, and another
-    every ``every_s`` seconds until it is done.
+    every ``every_s`` seconds until it is done.  ``on_compiling``, if given, is
+    called (from another thread) when the first line is printed: the block is
+    compiling, not loading the cache.  ``expected_s`` is the time the first line announces.
     """
     stream = sys.stderr if stream is None else stream
     done = threading.Event()
@@ -131,8 +138,11 @@ def compilation_notice(stream=None, *, after_s: float = 2.0, every_s: float = 8.
         if done.wait(after_s):
             return
         said.append(True)
+        if on_compiling is not None:
+            on_compiling()
         print(f"compiling fewbeam's kernels (first run on this machine only, about "
-              f"{FIRST_RUN_S} s; later runs load them from the cache) ...", file=stream, flush=True)
+              f"{expected_s:.0f} s; later runs load them from the cache) ...", file=stream,
+              flush=True)
         while not done.wait(every_s):
             print(f"  ... still compiling ({time.perf_counter() - start:.0f} s)", file=stream,
                   flush=True)
