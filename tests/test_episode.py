@@ -141,3 +141,13 @@ def test_a_warm_up_helper_that_was_waited_for_never_starts():
     helper.wait()
     helper.start()
     assert helper._process is None
+
+
+def test_a_killed_warm_up_helper_ends_at_once():
+    helper = _LLRHelper()
+    helper.start()
+    process = helper._process
+    if process is None:                 # one core: no helper
+        return
+    helper.wait(kill=True)
+    assert process.returncode is not None and process.returncode != 0

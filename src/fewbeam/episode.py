@@ -399,6 +399,7 @@ class _LLRHelper:
                 pass
 
     def wait(self, *, kill: bool = False) -> None:
+        """Wait for the helper to end (``kill``: end it first); it never starts after this."""
         with self._lock:
             self._closed = True
             process = self._process
@@ -424,10 +425,10 @@ def warm_up() -> None:
         try:
             for name in ("auto", "oracle"):
                 _compile_loop(sc, sc.policy(name))
-        except BaseException:
+            helper.wait()
+        except BaseException:           # (an interrupt while waiting, too) ends the helper
             helper.wait(kill=True)
             raise
-        helper.wait()
         for name in ("auto", "oracle"):
             run_episode(sc, sc.policy(name), sc.obstacles(0), np.random.default_rng(0),
                         np.random.default_rng(1), record=True)
