@@ -94,3 +94,11 @@ def test_the_compilation_notice_says_so_once_a_block_takes_long_and_calls_back_o
     assert "compiling fewbeam's kernels" in text and "about 35 s" in text
     assert "still compiling" in text and "compiled in" in text
     assert called == [1]
+
+
+def test_a_jit_function_knows_whether_it_has_an_on_disk_cache():
+    from fewbeam.episode import episode_loop
+    from fewbeam.jit import cached_on_disk, jit
+
+    assert cached_on_disk(episode_loop)             # the package's own: cached (or its user's)
+    assert not cached_on_disk(jit(cache=False)(lambda x: x))

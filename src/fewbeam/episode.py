@@ -42,6 +42,7 @@ from .jit import (
     FIRST_RUN_PARALLEL_S,
     FIRST_RUN_S,
     Kernel,
+    cached_on_disk,
     compilation_notice,
     copy_into,
     inline,
@@ -374,8 +375,9 @@ class _LLRHelper:
     compilation) into the on-disk cache while this one compiles the rest.
 
     Started by :func:`~fewbeam.jit.compilation_notice` once it sees that the warm-up compiles
-    rather than loads the cache, and only with two cores or more; :meth:`wait` ends it, after
-    which nothing starts it.  If it fails, this process compiles the kernel itself.
+    rather than loads the cache, and only with two cores or more and an on-disk cache (without
+    one, what it compiles is lost); :meth:`wait` ends it, after which nothing starts it.  If
+    it fails, this process compiles the kernel itself.
     """
 
     def __init__(self):
@@ -385,7 +387,8 @@ class _LLRHelper:
 
     def start(self) -> None:
         with self._lock:
-            if self._closed or self._process is not None or _cores() < 2:
+            if (self._closed or self._process is not None or _cores() < 2
+                    or not cached_on_disk(episode_loop)):   # (what it compiled would be lost)
                 return
             root = str(Path(__file__).resolve().parents[1])      # where fewbeam is imported from
             env = dict(os.environ, PYTHONPATH=os.pathsep.join(

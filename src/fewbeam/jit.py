@@ -169,11 +169,24 @@ def jit(fn=None, *, fastmath=False, error_model="python", cache=True):
         options = dict(fastmath=fastmath, nogil=True, error_model=error_model)
         if cache:
             try:
-                return numba.njit(cache=True, **options)(f)
+                dispatcher = numba.njit(cache=True, **options)(f)
             except RuntimeError:        # "cannot cache ...: no locator available"
                 pass
+            else:
+                _ON_DISK.add(dispatcher)
+                return dispatcher
         return numba.njit(**options)(f)
     return wrap if fn is None else wrap(fn)
+
+
+_ON_DISK = set()
+"""The :func:`jit` functions that found a writable cache directory."""
+
+
+def cached_on_disk(dispatcher) -> bool:
+    """Whether ``dispatcher`` (a :func:`jit` function) keeps what it compiles in an on-disk
+    cache that other processes read."""
+    return dispatcher in _ON_DISK
 
 
 def inline(fn):
