@@ -357,12 +357,9 @@ def _compile_loop(scenario: Scenario, policy) -> None:
 
 def _compile_llr() -> None:
     """Compile the warm-up scenario's LLR kernel into the on-disk cache (the helper process
-    of :func:`warm_up`)."""
+    of :func:`warm_up`): the last of the loop's kernels (:func:`_kernels`)."""
     sc = _warm_up_scenario()
-    policy = sc.policy("auto")
-    model, state = onboard_model(sc, policy), new_state(sc, policy)
-    kernels(model, state, np.zeros(sc.simulator.tables.background.shape))[1] \
-        .__wrapper_address__()
+    _inputs(sc, sc.policy("auto"))[-1][-1].__wrapper_address__()
 
 
 def _cores() -> int:
