@@ -160,9 +160,14 @@ def stages(name: str, maps: int) -> None:
           f"ping {times['ping']:.1f} µs")
     shares = {k: v / per_ping for k, v in times.items()}
     other = 1.0 - sum(shares.values())
-    print(f"        episode-ping {per_ping:.1f} µs: "
-          + ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items())
-          + f", loop and vehicle {100 * other:.0f} %")
+    if other >= 0.0:
+        print(f"        episode-ping {per_ping:.1f} µs: "
+              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items())
+              + f", loop and vehicle {100 * other:.0f} %")
+    else:   # the joint explanation's cost follows the ping: one repeated ping, no shares
+        print(f"        episode-ping {per_ping:.1f} µs (the stages, timed on one ping repeated "
+              f"on a belief it saturates, take {sum(times.values()):.1f} µs, more than an "
+              f"episode's mean ping: no shares)")
     rate = 1e6 / per_ping
     print(f"        {rate:,.0f} episode-pings/s per core, real-time factor "
           f"{rate * sc.sonar.ping_interval_s:,.0f} ({maps} maps, {pings} pings, median of 3; "

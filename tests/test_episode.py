@@ -7,9 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from fewbeam.episode import _cores, _LLRHelper, run_episode
+from fewbeam.design.spec import load_design
+from fewbeam.episode import (
+    _cores,
+    _inputs,
+    _LLRHelper,
+    _other_llr_kinds,
+    _warm_up_scenario,
+    run_episode,
+)
+from fewbeam.mapping.llr import llr_kernel
 from fewbeam.scenario import Scenario
-from fewbeam.sonar import preset
+from fewbeam.sonar import load_sonar, preset
 from fewbeam.world import Obstacles, WorldConfig
 
 
@@ -151,3 +160,28 @@ def test_a_killed_warm_up_helper_ends_at_once():
         return
     helper.wait(kill=True)
     assert process.returncode is not None and process.returncode != 0
+
+
+def test_warm_up_compiles_beside_its_helper_only_the_llr_kinds_the_default_one_is_not():
+    """``warm_up(also=…)`` compiles one kernel per LLR kind its extra scenarios need beyond
+    the warm-up scenario's (which the helper compiles): a design space's 4- and 5-beam
+    layouts share the blocked kind, its 1- and 3-beam ones and the presets the fused one."""
+    spec = load_design({"name": "kinds", "space": {
+        "beams": [1, 5], "azimuth_deg": [3.0, 45.0], "horizontal_width_deg": 5.0,
+        "vertical_width_deg": 5.0}})
+    pairs = {1: {}, 3: {"pair1_azimuth_deg": 24.0},
+             4: {"pair1_azimuth_deg": 17.0, "pair2_azimuth_deg": 31.0},
+             5: {"pair1_azimuth_deg": 17.0, "pair2_azimuth_deg": 31.0}}
+    designed = {n: Scenario.build(load_sonar(spec.layout({"beams": n, **p})),
+                                  world=WorldConfig(n_obstacles=0)) for n, p in pairs.items()}
+    default = _warm_up_scenario()
+    own = _inputs(default, default.policy("auto"))[-1][-1]
+
+    def kind(sc):
+        return llr_kernel(_inputs(sc, sc.policy("auto"))[2].llr)
+
+    assert kind(designed[4]) is kind(designed[5]) is not own.dispatcher   # (the premise)
+    assert kind(designed[1]) is kind(designed[3]) is own.dispatcher
+    also = [designed[1], Scenario.build(preset("three")), designed[4], designed[3], designed[5]]
+    assert [k.dispatcher for k in _other_llr_kinds(also, own)] == [kind(designed[4])]
+    assert _other_llr_kinds([designed[3], Scenario.build(preset("three-fan"))], own) == []

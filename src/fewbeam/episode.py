@@ -29,6 +29,7 @@ import subprocess
 import sys
 import threading
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -409,7 +410,20 @@ class _LLRHelper:
             process.wait()
 
 
-def warm_up() -> None:
+def _other_llr_kinds(scenarios, own) -> list[Kernel]:
+    """The LLR kernels of the ``scenarios``' own policies whose kind (fused or blocked, joint or
+    pairwise; :func:`~fewbeam.mapping.llr.llr_kernel`) is not ``own``'s, one per kind."""
+    kinds = {own.dispatcher}
+    found = []
+    for sc in scenarios:
+        kernel = _inputs(sc, sc.policy("auto"))[-1][-1]
+        if kernel.dispatcher not in kinds:
+            kinds.add(kernel.dispatcher)
+            found.append(kernel)
+    return found
+
+
+def warm_up(also: Sequence[Scenario] = ()) -> None:
     """Compile the episode loop of the built-in rules, or load it from the on-disk cache.
 
     The first run on a machine compiles (:data:`fewbeam.jit.FIRST_RUN_S`) and
@@ -417,6 +431,10 @@ def warm_up() -> None:
     so that they load the cache instead of each compiling it again.  With two
     cores or more, a second process compiles the LLR kernel meanwhile
     (:class:`_LLRHelper`; :data:`fewbeam.jit.FIRST_RUN_PARALLEL_S`).
+
+    ``also``: scenarios whose sonars may need other kinds of the LLR kernel (a design
+    search's layouts); this process compiles those kinds while the helper compiles the
+    default one, rather than after it (the blocked kind of a 4-beam layout: 12 s).
     """
     sc = _warm_up_scenario()
     helper = _LLRHelper()
@@ -425,6 +443,8 @@ def warm_up() -> None:
         try:
             for name in ("auto", "oracle"):
                 _compile_loop(sc, sc.policy(name))
+            for kernel in _other_llr_kinds(also, _inputs(sc, sc.policy("auto"))[-1][-1]):
+                kernel.__wrapper_address__()
             helper.wait()
         except BaseException:           # (an interrupt while waiting, too) ends the helper
             helper.wait(kill=True)

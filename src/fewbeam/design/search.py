@@ -606,16 +606,19 @@ def _warm_up(spec: DesignSpec, client) -> None:
     from ..scenario import Scenario
     from ..world import WorldConfig
 
-    warm_up()
+    scenarios = []
     for n in range(spec.space.beams[0], spec.space.beams[1] + 1):
         params = {"beams": n}
         for k in range(1, n // 2 + 1):            # spread the pairs over the azimuth range
             span = spec.space.azimuth
             params[f"pair{k}_azimuth_deg"] = span.low + (span.high - span.low) * k / (n // 2 + 1)
         try:
-            sc = Scenario.build(load_sonar(spec.layout(params)), world=WorldConfig(n_obstacles=0))
+            scenarios.append(Scenario.build(load_sonar(spec.layout(params)),
+                                            world=WorldConfig(n_obstacles=0)))
         except ValueError:
             continue
+    warm_up(also=scenarios)                         # their other LLR kinds beside the helper
+    for sc in scenarios:
         with compilation_notice():                  # silent when the cache holds the kinds
             run_episode(sc, sc.policy("auto"), sc.obstacles(0), np.random.default_rng(0),
                         np.random.default_rng(1))
