@@ -113,7 +113,25 @@ def test_progress_lines_appear_at_the_interval_when_not_on_a_terminal():
         "fewbeam: 800 episodes to run (200 of 1000 already stored); a line every 10 s",
         "fewbeam: 300/1000 episodes (30 %), 10 episodes/s, about 1 min 10 s left",
         "fewbeam: 400/1000 episodes (40 %), 8 episodes/s, about 1 min 15 s left",
-        "fewbeam: 400/1000 episodes; ran 800 in 25 s",
+        "fewbeam: 400/1000 episodes; ran 200 in 25 s",       # (stopped early: what ran)
+    ]
+
+
+def test_progress_past_an_estimated_total_raises_the_total():
+    """A design search's total is an estimate; more episodes than it must not read as 105 %
+    or as a negative time left, and the last line counts what ran."""
+    clock, stream = _Clock(), io.StringIO()
+    bar = EpisodeProgress(100, 0, mode="lines", every_s=10.0, stream=stream, clock=clock)
+    clock.now = 10.0
+    bar.update(105)
+    clock.now = 21.0
+    bar.update(15)
+    bar.close()
+    assert stream.getvalue().splitlines() == [
+        "fewbeam: 100 episodes to run; a line every 10 s",
+        "fewbeam: 105/105 episodes (100 %), 10.5 episodes/s, about < 1 s left",
+        "fewbeam: 120/120 episodes (100 %), 5.71 episodes/s, about < 1 s left",
+        "fewbeam: 120/120 episodes; ran 120 in 21 s",
     ]
 
 

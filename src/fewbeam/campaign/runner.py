@@ -258,11 +258,15 @@ def progress_mode(progress: bool | None) -> str:
 
 
 class EpisodeProgress:
-    """Progress on standard error: a tqdm bar on a terminal, else a line every ``every_s``."""
+    """Progress on standard error: a tqdm bar on a terminal, else a line every ``every_s``.
+
+    ``total`` may be an estimate (a design search runs generations until it has its distinct
+    layouts): where more episodes come in, the total grows with them."""
 
     def __init__(self, total: int, stored: int, *, mode: str, every_s: float,
                  stream=None, clock=time.monotonic):
         self.total, self.done, self.mode = total, stored, mode
+        self.stored = stored
         self.todo = total - stored
         self.every_s, self.clock = every_s, clock
         self.stream = stream or sys.stderr
@@ -285,13 +289,18 @@ class EpisodeProgress:
 
     def update(self, n: int) -> None:
         self.done += n
+        if self.done > self.total:              # an estimate, exceeded
+            self.total = self.done
+            self.todo = self.total - self.stored
+            if self.bar is not None:
+                self.bar.total = self.todo
         if self.bar is not None:
             self.bar.update(n)
         elif self.mode == "lines":
             now = self.clock()
             if now - self.last >= self.every_s:
                 self.last = now
-                ran = self.done - (self.total - self.todo)
+                ran = self.done - self.stored
                 rate = ran / max(now - self.start, 1e-9)
                 left = (self.total - self.done) / rate if rate > 0 else float("inf")
                 self._print(f"{self.done}/{self.total} episodes "
@@ -302,7 +311,7 @@ class EpisodeProgress:
         if self.bar is not None:
             self.bar.close()
         elif self.mode == "lines" and finished:
-            self._print(f"{self.done}/{self.total} episodes; ran {self.todo} in "
+            self._print(f"{self.done}/{self.total} episodes; ran {self.done - self.stored} in "
                         f"{duration(self.clock() - self.start)}")
 
 
