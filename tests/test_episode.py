@@ -130,42 +130,47 @@ def test_time_limit_is_a_multiple_of_transit_time(scenarios):
     assert math.isfinite(sc.time_limit_s)
 
 
-def test_the_warm_up_helper_compiles_or_loads_the_llr_kernel_in_a_process_of_its_own():
-    """The helper process that ``warm_up`` starts on a first run: it must import fewbeam from
-    where this process did, and end cleanly (here it loads the kernel the session compiled)."""
+def test_the_warm_up_helpers_compile_or_load_the_llr_halves_in_processes_of_their_own():
+    """The helper processes that ``warm_up`` starts on a first run, one per half of the LLR:
+    they must import fewbeam from where this process did, and end cleanly (here they load
+    the kernels the session compiled)."""
     helper = _LLRHelper()
     helper.start()
-    process = helper._process
+    processes = list(helper._processes)
     if _cores() < 2:
-        assert process is None
+        assert processes == []
         return
+    assert len(processes) == 2
+    helper.start()                      # started once only
+    assert helper._processes == processes
     helper.wait()
-    assert process.returncode == 0
-    helper.start()                      # after wait nothing starts it again
-    assert helper._process is process
+    assert [p.returncode for p in processes] == [0, 0]
+    helper.start()                      # after wait nothing starts them again
+    assert helper._processes == processes
 
 
 def test_a_warm_up_helper_that_was_waited_for_never_starts():
     helper = _LLRHelper()
     helper.wait()
     helper.start()
-    assert helper._process is None
+    assert helper._processes == []
 
 
 def test_a_killed_warm_up_helper_ends_at_once():
     helper = _LLRHelper()
     helper.start()
-    process = helper._process
-    if process is None:                 # one core: no helper
+    processes = list(helper._processes)
+    if not processes:                   # one core: no helper
         return
     helper.wait(kill=True)
-    assert process.returncode is not None and process.returncode != 0
+    assert all(p.returncode is not None and p.returncode != 0 for p in processes)
 
 
 def test_warm_up_compiles_beside_its_helper_only_the_llr_kinds_the_default_one_is_not():
     """``warm_up(also=…)`` compiles one kernel per LLR kind its extra scenarios need beyond
-    the warm-up scenario's (which the helper compiles): a design space's 4- and 5-beam
-    layouts share the blocked kind, its 1- and 3-beam ones and the presets the fused one."""
+    the warm-up scenario's (whose two halves the helpers compile): a design space's 4- and
+    5-beam layouts share the blocked kind of the cell stage, its 1- and 3-beam ones and the
+    presets the fused one, and all share the joint explanation."""
     spec = load_design({"name": "kinds", "space": {
         "beams": [1, 5], "azimuth_deg": [3.0, 45.0], "horizontal_width_deg": 5.0,
         "vertical_width_deg": 5.0}})
@@ -175,13 +180,13 @@ def test_warm_up_compiles_beside_its_helper_only_the_llr_kinds_the_default_one_i
     designed = {n: Scenario.build(load_sonar(spec.layout({"beams": n, **p})),
                                   world=WorldConfig(n_obstacles=0)) for n, p in pairs.items()}
     default = _warm_up_scenario()
-    own = _inputs(default, default.policy("auto"))[-1][-1]
+    own = _inputs(default, default.policy("auto"))[-1][-2:]
 
     def kind(sc):
         return llr_kernel(_inputs(sc, sc.policy("auto"))[2].llr)
 
-    assert kind(designed[4]) is kind(designed[5]) is not own.dispatcher   # (the premise)
-    assert kind(designed[1]) is kind(designed[3]) is own.dispatcher
+    assert kind(designed[4]) is kind(designed[5]) is not own[0].dispatcher   # (the premise)
+    assert kind(designed[1]) is kind(designed[3]) is own[0].dispatcher
     also = [designed[1], Scenario.build(preset("three")), designed[4], designed[3], designed[5]]
     assert [k.dispatcher for k in _other_llr_kinds(also, own)] == [kind(designed[4])]
     assert _other_llr_kinds([designed[3], Scenario.build(preset("three-fan"))], own) == []

@@ -92,26 +92,26 @@ def test_each_onboard_system_has_a_state_of_its_own(scenario):
 
 @numba.njit
 def _update_through(belief, predicted, llr, scratch, llr_scratch, level, motion, layout, limit,
-                    intensity, predict, measure):
+                    intensity, predict, measure, explain):
     update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, layout, limit,
-                  intensity, predict, measure)
+                  intensity, predict, measure, explain)
 
 
 def test_the_update_through_kernels_is_the_update(scenario):
-    """The episode loop and the jitclass call the predict and the LLR through their addresses
-    (onboard.kernels); onboard_update calls them directly.  Same beliefs, bit for bit, ping
-    after ping, turning (a predict) or not."""
+    """The episode loop and the jitclass call the predict and the LLR's two halves through
+    their addresses (onboard.kernels); onboard_update calls them directly.  Same beliefs, bit
+    for bit, ping after ping, turning (a predict) or not."""
     policy = scenario.policy("auto")
     model, direct, through = (onboard_model(scenario, policy), new_state(scenario, policy),
                               new_state(scenario, policy))
     pings = pings_approaching(scenario, n=12)
-    predict, measure = kernels(model, through, pings[0])
+    predict, measure, explain = kernels(model, through, pings[0])
     for k, ping in enumerate(pings):
         level = -1 if k == 0 else k % model.motion.rotation.shape[0]
         direct.level[0] = level
         onboard_update(model, direct, ping)
         _update_through(through.belief, through.predicted, through.llr, through.scratch,
                         through.llr_scratch, level, model.motion, model.llr,
-                        model.log_odds_limit, ping, predict, measure)
+                        model.log_odds_limit, ping, predict, measure, explain)
         np.testing.assert_array_equal(through.belief, direct.belief)
     assert direct.belief.max() > 0.5            # (an obstacle was seen: the test has teeth)

@@ -133,7 +133,7 @@ def loop_source(rule):
     callee on the first run (~4 s).
     """
     def run_loop(limits, motion, ping, obstacles, model, state, sectors, cell_length_m,
-                 needs_sonar, history, sensor_rng, motion_rng, sound, predict, measure):
+                 needs_sonar, history, sensor_rng, motion_rng, sound, predict, measure, explain):
         """One episode of a policy whose compiled rule is ``rule``; returns (outcome code, time,
         path, closest approach, interventions, pings, first detection range per obstacle).
 
@@ -144,8 +144,9 @@ def loop_source(rule):
         onboard step's, :mod:`fewbeam.onboard`; the state is overwritten),
         ``sectors`` (n_sectors, 2) the grid's sector edges, rad.  ``history`` is
         written where it has room (:func:`new_history`).  ``sound``, ``predict``,
-        ``measure``: the ping, the predict and the LLR, called through their addresses
-        (:func:`_kernels`; three arguments, not a tuple, which numba would type anew each call).
+        ``measure``, ``explain``: the ping, the predict and the LLR's two halves, called
+        through their addresses (:func:`_kernels`; four arguments, not a tuple, which numba
+        would type anew each call).
         """
         n_beams, n_bins = ping.background.shape
         # every field the loop reads, read once: not per ping (see onboard.update_belief)
@@ -174,7 +175,7 @@ def loop_source(rule):
             if needs_sonar:
                 sound(intensity, echo, ping, obstacles, x, y, heading, sensor_rng)
                 update_belief(belief, predicted, llr, scratch, llr_scratch, level[0], motion_tables,
-                              layout, log_odds_limit, intensity, predict, measure)
+                              layout, log_odds_limit, intensity, predict, measure, explain)
                 if n_obstacles:
                     _note_detections(detected, belief, x, y, heading, ox, oy, obstacles.radius_m,
                                      sectors, cell_length_m)
@@ -317,9 +318,9 @@ def _inputs(scenario: Scenario, policy) -> tuple:
     return inputs
 
 
-def _kernels(tables, model, state) -> tuple[Kernel, Kernel, Kernel]:
+def _kernels(tables, model, state) -> tuple[Kernel, Kernel, Kernel, Kernel]:
     """:func:`ping_into` for ``tables``, and :func:`~fewbeam.onboard.update_belief`'s predict
-    and LLR for ``model`` and ``state`` (:func:`~fewbeam.onboard.kernels`), as
+    and the LLR's two halves for ``model`` and ``state`` (:func:`~fewbeam.onboard.kernels`), as
     :class:`~fewbeam.jit.Kernel` objects: each is compiled (or loaded) once and not optimised
     again inside the loop (§8 of docs/model.md)."""
     intensity = np.zeros(tables.background.shape)
@@ -346,21 +347,26 @@ def _warm_up_scenario() -> Scenario:
 
 def _compile_loop(scenario: Scenario, policy) -> None:
     """Compile (or load) ``policy``'s episode loop and its ping and predict kernels without
-    running it: everything but the LLR kernel, which the loop calls through its address."""
+    running it: everything but the LLR's two halves, which the loop calls through their
+    addresses."""
     loop, head, model, state, tail, empty, compiled = _inputs(scenario, policy)
     rng = np.random.default_rng(0)
     args = (*head, obstacle_echoes(scenario.obstacles(0)), model, state, *tail, empty, rng, rng,
             *compiled)
     loop.compile(tuple(numba.typeof(a) for a in args))
-    for kernel in compiled[:-1]:
+    for kernel in compiled[:-_LLR_HALVES]:
         kernel.__wrapper_address__()
 
 
-def _compile_llr() -> None:
-    """Compile the warm-up scenario's LLR kernel into the on-disk cache (the helper process
-    of :func:`warm_up`): the last of the loop's kernels (:func:`_kernels`)."""
+_LLR_HALVES = 2
+"""The loop's last kernels (:func:`_kernels`): the LLR's cell stage and its explanation."""
+
+
+def _compile_llr(half: int) -> None:
+    """Compile one half of the warm-up scenario's LLR (0: the cell stage, 1: the explanation)
+    into the on-disk cache: what one helper process of :func:`warm_up` does."""
     sc = _warm_up_scenario()
-    _inputs(sc, sc.policy("auto"))[-1][-1].__wrapper_address__()
+    _inputs(sc, sc.policy("auto"))[-1][half - _LLR_HALVES].__wrapper_address__()
 
 
 def _cores() -> int:
@@ -369,57 +375,61 @@ def _cores() -> int:
 
 
 class _LLRHelper:
-    """A second process that compiles the LLR kernel (more than half of the first run's
-    compilation) into the on-disk cache while this one compiles the rest.
+    """Two more processes, each compiling one half of the LLR (together more than half of the
+    first run's compilation) into the on-disk cache while this one compiles the rest.
 
     Started by :func:`~fewbeam.jit.compilation_notice` once it sees that the warm-up compiles
     rather than loads the cache, and only with two cores or more and an on-disk cache (without
-    one, what it compiles is lost); :meth:`wait` ends it, after which nothing starts it.  If
-    it fails, this process compiles the kernel itself.
+    one, what they compiled is lost); :meth:`wait` ends them, after which nothing starts them.
+    If one fails, this process compiles its half itself.
     """
 
     def __init__(self):
-        self._process = None
+        self._processes = []
+        self._started = False
         self._closed = False
         self._lock = threading.Lock()
 
     def start(self) -> None:
         with self._lock:
-            if (self._closed or self._process is not None or _cores() < 2
+            if (self._closed or self._started or _cores() < 2
                     or not cached_on_disk(episode_loop)):   # (what it compiled would be lost)
                 return
+            self._started = True
             root = str(Path(__file__).resolve().parents[1])      # where fewbeam is imported from
             env = dict(os.environ, PYTHONPATH=os.pathsep.join(
                 [root] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
-            try:
-                self._process = subprocess.Popen(
-                    [sys.executable, "-c", "from fewbeam.episode import _compile_llr; "
-                     "_compile_llr()"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL, env=env)
-            except OSError:
-                pass
+            for half in reversed(range(_LLR_HALVES)):          # the longer, the explanation, first
+                try:
+                    self._processes.append(subprocess.Popen(
+                        [sys.executable, "-c", "from fewbeam.episode import _compile_llr; "
+                         f"_compile_llr({half})"], stdin=subprocess.DEVNULL,
+                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env))
+                except OSError:
+                    pass
 
     def wait(self, *, kill: bool = False) -> None:
-        """Wait for the helper to end (``kill``: end it first); it never starts after this."""
+        """Wait for the helpers to end (``kill``: end them first); none starts after this."""
         with self._lock:
             self._closed = True
-            process = self._process
-        if process is not None:
+            processes = list(self._processes)
+        for process in processes:
             if kill:
                 process.kill()
             process.wait()
 
 
 def _other_llr_kinds(scenarios, own) -> list[Kernel]:
-    """The LLR kernels of the ``scenarios``' own policies whose kind (fused or blocked, joint or
-    pairwise; :func:`~fewbeam.mapping.llr.llr_kernel`) is not ``own``'s, one per kind."""
-    kinds = {own.dispatcher}
+    """The halves of the LLR of the ``scenarios``' own policies whose kind (fused or blocked,
+    joint or pairwise; :func:`~fewbeam.mapping.llr.llr_kernel`) is not one of ``own``'s (the
+    LLR halves of the default one), one per kind."""
+    kinds = {(kernel.dispatcher, kernel.signature()) for kernel in own}
     found = []
     for sc in scenarios:
-        kernel = _inputs(sc, sc.policy("auto"))[-1][-1]
-        if kernel.dispatcher not in kinds:
-            kinds.add(kernel.dispatcher)
-            found.append(kernel)
+        for kernel in _inputs(sc, sc.policy("auto"))[-1][-_LLR_HALVES:]:
+            if (kernel.dispatcher, kernel.signature()) not in kinds:
+                kinds.add((kernel.dispatcher, kernel.signature()))
+                found.append(kernel)
     return found
 
 
@@ -429,7 +439,7 @@ def warm_up(also: Sequence[Scenario] = ()) -> None:
     The first run on a machine compiles (:data:`fewbeam.jit.FIRST_RUN_S`) and
     says so while it does; a campaign calls this before it starts its workers,
     so that they load the cache instead of each compiling it again.  With two
-    cores or more, a second process compiles the LLR kernel meanwhile
+    cores or more, two more processes compile the LLR's two halves meanwhile
     (:class:`_LLRHelper`; :data:`fewbeam.jit.FIRST_RUN_PARALLEL_S`).
 
     ``also``: scenarios whose sonars may need other kinds of the LLR kernel (a design
@@ -443,7 +453,7 @@ def warm_up(also: Sequence[Scenario] = ()) -> None:
         try:
             for name in ("auto", "oracle"):
                 _compile_loop(sc, sc.policy(name))
-            for kernel in _other_llr_kinds(also, _inputs(sc, sc.policy("auto"))[-1][-1]):
+            for kernel in _other_llr_kinds(also, _inputs(sc, sc.policy("auto"))[-1][-_LLR_HALVES:]):
                 kernel.__wrapper_address__()
             helper.wait()
         except BaseException:           # (an interrupt while waiting, too) ends the helper

@@ -106,16 +106,19 @@ for _locator in (_UserWideSourcesLocator, _InTreeSourcesLocator, _UserProvidedSo
 
 
 FIRST_RUN_S = 50
-"""About how long the first run on a machine of one core compiles: 45–53 s for the episode
-loop with an empty cache on this 2-core machine when one process compiles it all (AMD EPYC;
-``warm_up``, three runs on 2026-12-24), of which the LLR kernel with the joint explanation
-takes about 27 s.  It was 35–36 s on 2026-12-23, before the exchange moves landed; the loop
-calls the ping, the predict and its layout's own LLR through their addresses
-(:class:`Kernel`, ``llr.llr_kernel``), without which it took 51–52 s then."""
+"""About how long the first run on a machine of one core compiles: 47 s for the episode loop
+with an empty cache when one process compiles it all (``warm_up`` pinned to one core of this
+2-core AMD EPYC machine, 2026-12-25, against 55 s for b8312e5 beside it, whose LLR was one
+kernel; 45–53 s on 2026-12-24, three runs).  The loop calls the ping, the predict and the
+two halves of its layout's LLR through their addresses (:class:`Kernel`,
+``llr.llr_kernels``), so that no callee is optimised again inside its caller: the LLR as one
+kernel took 38–40 s, its halves 11 s (the cell stage) and 15 s (the explanation) on their
+own (empty caches, 2026-12-25)."""
 
 FIRST_RUN_PARALLEL_S = 35
-"""The same with two cores or more, where ``warm_up`` compiles the LLR kernel in a second
-process meanwhile: 28–39 s on this machine (three runs, 2026-12-24)."""
+"""The same with two cores or more, where ``warm_up`` compiles the LLR's two halves in two
+more processes meanwhile: 27–37 s on this machine (six runs, 2026-12-25; b8312e5, which
+compiled the LLR in one helper, 35–43 s in the same hour)."""
 
 
 @contextlib.contextmanager

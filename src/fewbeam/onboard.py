@@ -45,7 +45,7 @@ from .avoidance import (
 )
 from .jit import Kernel, copy_into, inline, jit
 from .mapping.coverage import coverage, coverage_tables
-from .mapping.llr import LLRLayout, LLRScratch, llr_into, llr_kernel
+from .mapping.llr import LLRLayout, LLRScratch, llr_into, llr_kernels
 from .mapping.motion import MotionTables, predict_level_into
 from .mapping.update import LOG_ODDS_LIMIT, bayes_update_into
 from .scenario import Scenario
@@ -105,23 +105,31 @@ def reset_state(model, state):
 
 
 def kernels(model: OnboardModel, state: OnboardState, intensity: np.ndarray
-            ) -> tuple[Kernel, Kernel]:
-    """:func:`predict_level_into` and :func:`llr_into` for the types of ``model``, ``state``
-    and a ping's ``intensity``, as :class:`~fewbeam.jit.Kernel` objects: what the episode loop
-    gives :func:`update_belief`, so that compiling the loop does not optimise them again."""
+            ) -> tuple[Kernel, Kernel, Kernel]:
+    """:func:`predict_level_into` and the two halves of :func:`llr_into`
+    (:func:`~fewbeam.mapping.llr.llr_kernels`) for the types of ``model``, ``state`` and a
+    ping's ``intensity``, as :class:`~fewbeam.jit.Kernel` objects: what the episode loop gives
+    :func:`update_belief`, so that compiling the loop does not optimise them again."""
     return (Kernel.of(predict_level_into, state.predicted, model.motion, 0, state.belief,
                       state.scratch),
-            Kernel.of(llr_kernel(model.llr), state.llr, intensity, state.belief, model.llr,
-                      state.llr_scratch))
+            *llr_kernels(state.llr, intensity, state.belief, model.llr, state.llr_scratch))
+
+
+@inline
+def llr_whole(out, intensity, belief, layout, scratch, explain):
+    """:func:`llr_into`, called as :func:`update_belief` calls the cell stage of
+    :func:`kernels` (``explain`` is not used: ``llr_into`` explains the ping itself)."""
+    llr_into(out, intensity, belief, layout, scratch)
 
 
 @inline
 def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, layout,
-                  log_odds_limit, intensity, predict, measure):
+                  log_odds_limit, intensity, predict, measure, explain):
     """Predict ``belief`` with yaw-rate level ``level`` (none if < 0), then the Bayes update
     with one ping's ``intensity`` (n_beams, n_bins), µPa²; the other arrays are scratch.
-    ``predict`` and ``measure`` are :func:`predict_level_into` and :func:`llr_into`, or the
-    :class:`~fewbeam.jit.Kernel` objects of :func:`kernels`.  Inlined as numba IR (a few
+    ``predict``, ``measure`` and ``explain`` are :func:`predict_level_into`,
+    :func:`llr_whole` and None, or the :class:`~fewbeam.jit.Kernel` objects of
+    :func:`kernels` (the predict and the LLR's two halves).  Inlined as numba IR (a few
     lines), so that a caller that passes the functions themselves calls them directly: passed
     through a compiled call, a function is a run-time global, and its caller cannot be cached.
 
@@ -134,23 +142,24 @@ def update_belief(belief, predicted, llr, scratch, llr_scratch, level, motion, l
     if level >= 0:
         predict(predicted, motion, level, belief, scratch)
         source = predicted
-    measure(llr, intensity, source, layout, llr_scratch)
+    measure(llr, intensity, source, layout, llr_scratch, explain)
     bayes_update_into(belief, source, llr, log_odds_limit, scratch)
 
 
 @inline
-def update_state_with(model, state, intensity, predict, measure):
+def update_state_with(model, state, intensity, predict, measure, explain):
     """:func:`update_belief` of ``state`` with ``model``, one ping's ``intensity`` and the
-    predict and LLR ``predict``, ``measure`` (the functions, or their :func:`kernels`)."""
+    predict and LLR ``predict``, ``measure``, ``explain`` (the functions, or their
+    :func:`kernels`)."""
     update_belief(state.belief, state.predicted, state.llr, state.scratch, state.llr_scratch,
                   state.level[0], model.motion, model.llr, model.log_odds_limit, intensity,
-                  predict, measure)
+                  predict, measure, explain)
 
 
 @inline
 def update_state(model, state, intensity):
     """:func:`update_belief` of ``state`` with ``model`` and one ping's ``intensity``."""
-    update_state_with(model, state, intensity, predict_level_into, llr_into)
+    update_state_with(model, state, intensity, predict_level_into, llr_whole, None)
 
 
 @jit
@@ -182,28 +191,32 @@ def onboard_decide(model, state, heading, x, y, obstacles):
 class _Compiled:
     """The onboard step as one compiled object, so that a call from Python unboxes one
     object (~2 µs) rather than the ~50 arrays of a model and a state (~9 µs).  It holds the
-    predict and the LLR as :func:`kernels` (called through their addresses, unboxed once, when
-    it is built): called directly, they were optimised again inside its methods, 47–54 s of
-    every process's first step (5.8–6.0 s since; the step itself the same, 2026-12-24)."""
+    predict and the LLR's two halves as :func:`kernels` (called through their addresses,
+    unboxed once, when it is built): called directly, they were optimised again inside its
+    methods, 47–54 s of every process's first step (5.8–6.0 s since; the step itself the
+    same, 2026-12-24)."""
 
-    def __init__(self, model, state, nowhere, predict, measure):
+    def __init__(self, model, state, nowhere, predict, measure, explain):
         self.model = model
         self.state = state
         self.nowhere = nowhere
         self.predict = predict
         self.measure = measure
+        self.explain = explain
 
     def reset(self):
         reset_state(self.model, self.state)
 
     def update(self, intensity):
-        update_state_with(self.model, self.state, intensity, self.predict, self.measure)
+        update_state_with(self.model, self.state, intensity, self.predict, self.measure,
+                          self.explain)
 
     def decide(self, heading, x, y):
         return decide_with(decide, self.model, self.state, heading, x, y, self.nowhere)
 
     def step(self, intensity, heading, x, y):
-        update_state_with(self.model, self.state, intensity, self.predict, self.measure)
+        update_state_with(self.model, self.state, intensity, self.predict, self.measure,
+                          self.explain)
         return decide_with(decide, self.model, self.state, heading, x, y, self.nowhere)
 
 
@@ -237,10 +250,12 @@ def custom_decide(rule):
 
 
 @functools.cache
-def _compiled_class(model_type, state_type, nowhere_type, predict_type, measure_type):
+def _compiled_class(model_type, state_type, nowhere_type, predict_type, measure_type,
+                    explain_type):
     return numba.experimental.jitclass([("model", model_type), ("state", state_type),
                                         ("nowhere", nowhere_type), ("predict", predict_type),
-                                        ("measure", measure_type)])(_Compiled)
+                                        ("measure", measure_type),
+                                        ("explain", explain_type)])(_Compiled)
 
 
 class OnboardSystem:
@@ -268,10 +283,10 @@ class OnboardSystem:
         rule = policy_rule(policy)
         self._shape = scenario.simulator.background.shape
         if rule is decide:
-            predict, measure = kernels(model, state, np.zeros(self._shape))
+            compiled = kernels(model, state, np.zeros(self._shape))
             cls = _compiled_class(numba.typeof(model), numba.typeof(state), numba.typeof(nowhere),
-                                  numba.typeof(predict), numba.typeof(measure))
-            self._system = cls(model, state, nowhere, predict, measure)
+                                  *(numba.typeof(k) for k in compiled))
+            self._system = cls(model, state, nowhere, *compiled)
         else:
             self._system = _CustomRule(model, state, nowhere, rule)
         self._state = state

@@ -11,7 +11,14 @@ import numpy as np
 import pytest
 
 from fewbeam.jit import FASTMATH, exp_f32, exp_nonpositive_f32, log_f32
-from fewbeam.mapping.llr import _nearer_max, llr_into, llr_kernel, new_llr_scratch, prepare_llr
+from fewbeam.mapping.llr import (
+    _nearer_max,
+    llr_into,
+    llr_kernel,
+    llr_kernels,
+    new_llr_scratch,
+    prepare_llr,
+)
 from fewbeam.mapping.measurement import LLR_LIMIT, MeasurementModel
 from fewbeam.scenario import Scenario
 from fewbeam.sonar import preset
@@ -292,16 +299,18 @@ def test_llr_reads_and_writes_only_its_own_arrays(tmp_path_factory, name, sonar_
                                      dict(bearing_points=16),
                                      dict(bearing_points=16, explanation="pairwise")])
 def test_the_kernel_of_a_layouts_kind_is_llr_into(options):
-    """llr_kernel gives, for each of the four kinds of layout (fused or blocked, joint or
-    pairwise), a function compiled for that kind alone (what the episode loop calls): the
-    same LLR as llr_into, to the bit, and a different function for each kind."""
+    """llr_kernels gives, for each of the four kinds of layout (fused or blocked, joint or
+    pairwise), the two halves compiled for that kind alone (what the episode loop calls): the
+    same LLR as llr_into, to the bit, and a different cell stage (llr_kernel) for each kind."""
     sc = Scenario.build(preset("three"))
     mm = sc.measurement.variant(**options)
     layout, scratch = mm.layout()
     assert (bool(layout.fused), bool(layout.joint)) == ("bearing_points" not in options,
                                                         "explanation" not in options)
-    kernel = llr_kernel(layout)
-    assert kernel is not llr_into
+    out = np.zeros(sc.grid.shape)
+    stage, explain = llr_kernels(out, np.zeros(sc.simulator.background.shape),
+                                 out, layout, scratch)
+    assert stage.dispatcher is llr_kernel(layout) and stage.dispatcher is not llr_into
     assert len({llr_kernel(sc.measurement.variant(**o).layout()[0]) for o in
                 (dict(), dict(explanation="pairwise"), dict(bearing_points=16))}) == 3
     rng = np.random.default_rng(11)
@@ -310,7 +319,7 @@ def test_the_kernel_of_a_layouts_kind_is_llr_into(options):
         pose = Pose(float(rng.uniform(0, 60)), float(rng.uniform(20, 80)), 0.0)
         intensity = sc.simulator.ping(pose, sc.obstacles(k), rng).intensity
         out, ref = np.zeros(sc.grid.shape), np.zeros(sc.grid.shape)
-        kernel(out, intensity, belief, layout, scratch)
+        stage(out, intensity, belief, layout, scratch, explain)
         llr_into(ref, intensity, belief, layout, new_llr_scratch(scratch))
         np.testing.assert_array_equal(out, ref)
         assert np.abs(ref).max() > 1.0           # (a ping with evidence: the test has teeth)

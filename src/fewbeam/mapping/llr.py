@@ -16,7 +16,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import FASTMATH, copy_into, exp_f32, exp_nonpositive_f32, helper, inline, jit, log_f32
+from ..jit import (
+    FASTMATH,
+    Kernel,
+    copy_into,
+    exp_f32,
+    exp_nonpositive_f32,
+    helper,
+    inline,
+    jit,
+    log_f32,
+)
 
 # --------------------------------------------------------------------------- measurement
 # Fast compiled per-cell LLR of one ping, for fusing into bigger compiled loops.
@@ -1057,24 +1067,25 @@ def _blocked_stage(intensity, layout, scratch):
 
 
 @inline
-def _explained_jointly(out, belief, layout, scratch):
-    """:func:`_explain_jointly` of the cell stage in ``scratch``, into ``out``."""
+def _joint_arguments(out, belief, layout, scratch):
+    """The arguments of :func:`_explain_jointly` for the cell stage in ``scratch``, into
+    ``out`` (in compiled code and in Python alike)."""
     cells = scratch.cells
-    _explain_jointly(cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
-                     scratch.jextra[0], scratch.jextra[1], scratch.jcells, scratch.jpick,
-                     scratch.jw, scratch.jwork,
-                     scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
-                     layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
-                     layout.log_prior_odds, layout.limit, out)
+    return (cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
+            scratch.jextra[0], scratch.jextra[1], scratch.jcells, scratch.jpick,
+            scratch.jw, scratch.jwork,
+            scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
+            layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
+            layout.log_prior_odds, layout.limit, out)
 
 
 @inline
-def _explained_away(out, belief, layout, scratch):
-    """:func:`_explain_away` of the cell stage in ``scratch``, into ``out``."""
+def _pairwise_arguments(out, belief, layout, scratch):
+    """The arguments of :func:`_explain_away` for the cell stage in ``scratch``, into ``out``."""
     cells = scratch.cells
-    _explain_away(cells[0], cells[1], belief, cells[2:], scratch.work32, scratch.rings,
-                  layout.log_face, layout.log_body, layout.ring_params, layout.n_mapped,
-                  layout.n_front, layout.log_q, layout.log_prior_odds, layout.limit, out)
+    return (cells[0], cells[1], belief, cells[2:], scratch.work32, scratch.rings,
+            layout.log_face, layout.log_body, layout.ring_params, layout.n_mapped,
+            layout.n_front, layout.log_q, layout.log_prior_odds, layout.limit, out)
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
@@ -1085,51 +1096,71 @@ def llr_into(out, intensity, belief, layout, scratch):
     ``belief`` (n_sectors, n_rings) the predicted belief it is explained against;
     ``out`` receives the LLR, shape (n_sectors, n_rings), nats; ``layout``
     from :func:`prepare_llr`, ``scratch`` from :func:`new_llr_scratch`.  The
-    call allocates nothing.  :func:`llr_kernel` gives the same function for one layout's
-    kind only (what the episode loop calls: the other kinds are then not compiled).
+    call allocates nothing.  :func:`llr_kernels` gives the same function for one layout's
+    kind only, in two halves (what the episode loop calls: the other kinds are then not
+    compiled).
     """
     if layout.fused:
         _fused_stage(intensity, layout, scratch)
     else:
         _blocked_stage(intensity, layout, scratch)
     if layout.joint:
-        _explained_jointly(out, belief, layout, scratch)
+        _explain_jointly(*_joint_arguments(out, belief, layout, scratch))
     else:
-        _explained_away(out, belief, layout, scratch)
+        _explain_away(*_pairwise_arguments(out, belief, layout, scratch))
 
 
-# One function of its own per kind, not four closures made by one factory: numba's on-disk
-# cache names a function by its qualified name, which closures of one factory share.
+# The two halves of llr_into, each compiled, optimised and cached on its own: the cell stage
+# of a layout's kind (fused or blocked) calls the explanation (joint or pairwise), which it is
+# given as a fewbeam.jit.Kernel of _explain_jointly or _explain_away, through its address, so
+# that neither is optimised again inside the other, and a first run compiles them in two
+# processes at once (episode.warm_up).  Four functions of their own, not closures made by one
+# factory: numba's on-disk cache names a function by its qualified name, which closures of one
+# factory share.
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _llr_fused_joint(out, intensity, belief, layout, scratch):
+def _llr_fused_joint(out, intensity, belief, layout, scratch, explain):
     _fused_stage(intensity, layout, scratch)
-    _explained_jointly(out, belief, layout, scratch)
+    explain(*_joint_arguments(out, belief, layout, scratch))
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _llr_fused_pairwise(out, intensity, belief, layout, scratch):
+def _llr_fused_pairwise(out, intensity, belief, layout, scratch, explain):
     _fused_stage(intensity, layout, scratch)
-    _explained_away(out, belief, layout, scratch)
+    explain(*_pairwise_arguments(out, belief, layout, scratch))
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _llr_blocked_joint(out, intensity, belief, layout, scratch):
+def _llr_blocked_joint(out, intensity, belief, layout, scratch, explain):
     _blocked_stage(intensity, layout, scratch)
-    _explained_jointly(out, belief, layout, scratch)
+    explain(*_joint_arguments(out, belief, layout, scratch))
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _llr_blocked_pairwise(out, intensity, belief, layout, scratch):
+def _llr_blocked_pairwise(out, intensity, belief, layout, scratch, explain):
     _blocked_stage(intensity, layout, scratch)
-    _explained_away(out, belief, layout, scratch)
+    explain(*_pairwise_arguments(out, belief, layout, scratch))
 
 
 def llr_kernel(layout):
-    """:func:`llr_into` for ``layout``'s kind (fused or blocked, joint or pairwise) only: the
-    same arithmetic, and only that kind is compiled."""
+    """The cell stage of :func:`llr_into` for ``layout``'s kind (fused or blocked, joint or
+    pairwise) only: ``stage(out, intensity, belief, layout, scratch, explain)``, which ends
+    by calling ``explain``, the kernel of the explanation (:func:`llr_kernels`)."""
     return {(True, True): _llr_fused_joint, (True, False): _llr_fused_pairwise,
             (False, True): _llr_blocked_joint,
             (False, False): _llr_blocked_pairwise}[bool(layout.fused), bool(layout.joint)]
+
+
+def llr_kernels(out, intensity, belief, layout, scratch):
+    """:func:`llr_into` for arrays typed like these, as two :class:`~fewbeam.jit.Kernel`
+    objects: ``(stage, explain)``, where ``stage(out, intensity, belief, layout, scratch,
+    explain)`` is the same LLR as ``llr_into(out, intensity, belief, layout, scratch)``, to
+    the bit.  Only ``layout``'s kind is compiled (:func:`llr_kernel`), each half on its own
+    (what the episode loop and the onboard system call)."""
+    if layout.joint:
+        explain = Kernel.of(_explain_jointly, *_joint_arguments(out, belief, layout, scratch))
+    else:
+        explain = Kernel.of(_explain_away, *_pairwise_arguments(out, belief, layout, scratch))
+    return Kernel.of(llr_kernel(layout), out, intensity, belief, layout, scratch, explain), explain
 
 
 def prepare_llr(model, limit: float, *, fused: bool | None = None
