@@ -443,8 +443,8 @@ def warm_up(also: Sequence[Scenario] = ()) -> None:
     (:class:`_LLRHelper`; :data:`fewbeam.jit.FIRST_RUN_PARALLEL_S`).
 
     ``also``: scenarios whose sonars may need other kinds of the LLR kernel (a design
-    search's layouts); this process compiles those kinds while the helper compiles the
-    default one, rather than after it (the blocked kind of a 4-beam layout: 12 s).
+    search's layouts); this process compiles those kinds while the helpers compile the
+    default one's halves, rather than after them (the blocked kind of a 4-beam layout: 12 s).
     """
     sc = _warm_up_scenario()
     helper = _LLRHelper()

@@ -111,13 +111,14 @@ with an empty cache when one process compiles it all (``warm_up`` pinned to one 
 2-core AMD EPYC machine, 2026-12-25, against 55 s for b8312e5 beside it, whose LLR was one
 kernel; 45–53 s on 2026-12-24, three runs).  The loop calls the ping, the predict and the
 two halves of its layout's LLR through their addresses (:class:`Kernel`,
-``llr.llr_kernels``), so that no callee is optimised again inside its caller: the LLR as one
-kernel took 38–40 s, its halves 11 s (the cell stage) and 15 s (the explanation) on their
-own (empty caches, 2026-12-25)."""
+``llr.llr_kernels``), so that no callee is optimised again inside its caller: a process that
+compiled the LLR as one kernel took 40 s, one that compiles a half 14–15 s (the cell stage)
+and 18 s (the explanation), about 3 s of each the import and set-up (empty caches,
+2026-12-25)."""
 
 FIRST_RUN_PARALLEL_S = 35
 """The same with two cores or more, where ``warm_up`` compiles the LLR's two halves in two
-more processes meanwhile: 27–37 s on this machine (six runs, 2026-12-25; b8312e5, which
+more processes meanwhile: 27–37 s on this machine (eight runs, 2026-12-25; b8312e5, which
 compiled the LLR in one helper, 35–43 s in the same hour)."""
 
 
