@@ -8,6 +8,10 @@ against its NumPy oracle.
   refute them);
 * two side echoes at one range: the exchange move takes out the centre point the greedy
   search chose first;
+* the same with the centre beam silent: the first growth, among the cells each one's loudest
+  beam argues for, explains them by the side cells, and the centre point is never chosen;
+* that first growth's choice (:func:`direct_support`) is each cell's loudest beam's own
+  evidence, the kernel's and the oracle's alike;
 * where no echo is heard, both explanations agree;
 * believed cells behind a loud face join the explanation as its body and add no echo.
 """
@@ -140,6 +144,54 @@ def test_two_side_echoes_at_one_range_are_not_left_to_a_centre_point(ring):
     assert np.all(llr[1, ring - 1:ring + 2] < 5.0)              # (greedy alone: 50, the clip)
     np.testing.assert_allclose(llr, mm.llr_reference(intensity, sc.grid.initial_belief()),
                                rtol=1e-4, atol=1e-3)
+
+
+@pytest.mark.parametrize("ring", [20, 40, 60, 90, 120])
+def test_two_side_echoes_with_the_centre_beam_silent_are_the_side_cells(ring):
+    """Two point echoes at one range, one in each side sector of ``three-fan`` at the bearing
+    nearest the centre, and nothing in the centre beam: the faces of two obstacles, one on
+    either side.  A centre point explains both side beams at once and pays for the silent
+    centre beam as a fade; the greedy search over every cell chose it first and, out to
+    26 m, kept it against the exchange move (LLR 50 there, the side cells below zero).  Its
+    own loudest beam, the centre's, argues against it, so the first growth never offers it:
+    the side cells explain their beams and the centre is refuted."""
+    sc = Scenario.build(preset("three-fan"))
+    mm = sc.measurement
+    background = 1.0 / mm.inv_background
+    n_p = mm.quadrature_shape[1]
+    starboard = point_echo(mm, 0, ring, point=(n_p - 1) * 2)
+    port = point_echo(mm, 2, ring, point=0)
+    extra = 1.2e3 * starboard / starboard.max() + 1e3 * port / port.max()
+    extra[1] = 0.0                                              # the centre beam hears nothing
+    intensity = background * (1.0 + extra)
+    belief = sc.grid.initial_belief()
+    layout, scratch = mm.layout()
+    scratch.jpick[:] = -2
+    llr = np.empty(sc.grid.shape)
+    llr_into(llr, intensity, belief, layout, scratch)
+    near = slice(ring - 1, ring + 2)
+    assert llr[0, near].max() > 23.0 and llr[2, near].max() > 23.0
+    assert np.all(llr[1, near] < 0.0)
+    chosen = [int(n) for s, n in scratch.jpick.T if s == 1]
+    assert not any(abs(n - ring) <= 1 for n in chosen)          # never in the set
+    np.testing.assert_allclose(llr, mm.llr_reference(intensity, belief), rtol=1e-4, atol=1e-3)
+
+
+def test_direct_support_is_the_loudest_beams_own_evidence(scenario):
+    """A point echo of cell (s, n) heard in the beam that hears that cell loudest supports
+    it; with that beam's row set to the background (and the others kept) it does not."""
+    mm = scenario.measurement
+    background = 1.0 / mm.inv_background
+    snr, _ = mm._joint_tables
+    n_beams = background.shape[0]
+    for sector in range(mm.n_mapped):
+        for ring in (40, 100):
+            per_beam = snr[sector, :, :, ring].reshape(snr.shape[1], n_beams, -1).sum(axis=(0, 2))
+            loud = int(np.argmax(per_beam))
+            intensity = background * (1.0 + 1e3 * point_echo(mm, sector, ring, point=2))
+            assert mm.direct_support(intensity)[sector, ring]
+            intensity[loud] = background[loud]
+            assert not mm.direct_support(intensity)[sector, ring]
 
 
 def test_where_nothing_is_heard_both_explanations_agree(scenario):

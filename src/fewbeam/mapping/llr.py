@@ -803,17 +803,57 @@ def _copy_rings(saved, lam, own, gain, top_of, lo, hi, direction):
                 top_of[s, j] = saved[3, s, j]
 
 
+@inline
+def _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, log_q, hidden):
+    """Mark (``hidden`` 1) and take out of the search (``gain`` −1e300) the informative cells
+    that the first growth may not choose: those not more likely present than absent given
+    the ping alone (ω + Λ̃ ≤ 0), and those whose loudest beam alone does not argue for a point
+    there (Λ over that beam's taps, given no other echo, ≤ 0: Σ_q e^{ℓ_q} ≤ Q); 0 elsewhere.
+    ``direct_g``, ``direct_const``, ``direct_gath`` (S, N, Q, T), (S, N, Q), (S, N, Q, T):
+    :attr:`~fewbeam.mapping.measurement.MeasurementModel.direct_tables`, the taps' indices
+    into ``x``."""
+    n_sectors, n_rings, n_q, n_t = direct_g.shape
+    for s in range(n_sectors):
+        for n in range(n_rings):
+            hidden[s, n] = 0.0
+            if informative[n] < 0.5:
+                continue
+            supported = False
+            if gain[s, n] > 0.0:
+                top = -1e300
+                for q in range(n_q):
+                    ell = direct_const[s, n, q]
+                    for t in range(n_t):
+                        ell += direct_g[s, n, q, t] * x[direct_gath[s, n, q, t]]
+                    top = max(top, ell)
+                if top > log_q:                 # one point alone: Σ_q e^{ℓ_q} > Q
+                    supported = True
+                elif top > 0.0:
+                    tot = 0.0
+                    for q in range(n_q):
+                        ell = direct_const[s, n, q]
+                        for t in range(n_t):
+                            ell += direct_g[s, n, q, t] * x[direct_gath[s, n, q, t]]
+                        tot += math.exp(ell - top)
+                    supported = top + math.log(tot) - log_q > 0.0
+            if not supported:
+                hidden[s, n] = 1.0
+                gain[s, n] = -1e300
+
+
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, cells, pick, w,
-                     rwork, r32, work32, log_face, log_body, ring_params, n_mapped, n_front,
-                     log_q, log_prior_odds, limit, out):
+def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const, direct_gath,
+                     extra, extra_saved, cells, pick, w, rwork, r32, work32, log_face, log_body,
+                     ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out):
     """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily,
     then improved by exchange moves.
 
     The set S starts empty; the cell whose posterior log-odds ω + Λ̃ (Λ̃ given S) is largest
     and positive joins it, its echo (the mean of its quadrature points weighted by their
     likelihood) becomes part of the background, and the cells that share its bins are
-    evaluated again; until no cell is more likely present than absent.  Then each cell the
+    evaluated again; until no cell is more likely present than absent.  The set grows so
+    twice: first among the cells whose loudest beam alone argues for them (the faces each
+    beam hears, :func:`_hide_indirect`), then among all.  Then each cell the
     search chose first in a mapped sector is taken out in turn, and the set grown again
     without it; the new set is kept where its log posterior odds (the sum of the gains with
     which its cells joined) is higher.  Each cell's LLR is then its Λ̃ given S (given S less
@@ -877,7 +917,22 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, extra, extra_saved, ce
     for s in range(n_sectors):
         for j in range(n_blocks):
             top_of[s, j] = _block_top(gain[s], j, n_rings)
+    # the faces first: each beam's own evidence explained before a cell that only other
+    # beams' lobes argue for may take it up (docs/model.md §4.2, *the search's order*)
+    hidden = cells[10]
+    _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, log_q, hidden)
+    for s in range(n_sectors):
+        for j in range(n_blocks):
+            top_of[s, j] = _block_top(gain[s], j, n_rings)
     n_picks, _ = _grow(np.int64(0), np.int64(0), np.int64(0), x, extra, rsnr, rgath, rwork, r32,
+                       log_q, lam, log_face, body, own, gain, top_of, pick, w, arg, res)
+    for s in range(n_sectors):
+        for n in range(n_rings):
+            if hidden[s, n] > 0.5:
+                gain[s, n] = omega[s, n] + own[s, n]
+        for j in range(n_blocks):
+            top_of[s, j] = _block_top(gain[s], j, n_rings)
+    n_picks, _ = _grow(n_picks, np.int64(0), np.int64(0), x, extra, rsnr, rgath, rwork, r32,
                        log_q, lam, log_face, body, own, gain, top_of, pick, w, arg, res)
     # exchange moves: the set without each of its first cells (mapped sectors), grown again
     saved = cells[6:10]                 # Λ, Λ̃, ω + Λ̃ and block tops of the set as it stands:
@@ -958,6 +1013,9 @@ class LLRLayout(NamedTuple):
     rsnr: np.ndarray            # (N, BT, U, P, S) SNR of every tap of every point, ring-major
     rgath: np.ndarray           # (N, BT, U) where each range point's tap is read in the
     #                             padded intensity (the same at every bearing, in every sector)
+    direct_g: np.ndarray        # (S, N, Q, T) s/(1 + s) of each cell's loudest beam's taps,
+    direct_const: np.ndarray    # (S, N, Q) their −Σ ln(1 + s), and (S, N, Q, T) where they
+    direct_gath: np.ndarray     # are read in the padded intensity (MeasurementModel.direct_tables)
 
 
 class LLRScratch(NamedTuple):
@@ -976,9 +1034,10 @@ class LLRScratch(NamedTuple):
     work32: np.ndarray
     jextra: np.ndarray          # (2, ·) echoes of the chosen obstacles, per padded intensity
     #                             index, and their copy before an exchange move
-    jcells: np.ndarray          # (10, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃, the
-    #                             largest ω + Λ̃ of each block of _PICK_BLOCK rings, ω, and
-    #                             copies of Λ, Λ̃, ω + Λ̃ and the block tops before a move
+    jcells: np.ndarray          # (11, S, n_pad): Λ (conditional), body term, Λ̃, ω + Λ̃, the
+    #                             largest ω + Λ̃ of each block of _PICK_BLOCK rings, ω,
+    #                             copies of Λ, Λ̃, ω + Λ̃ and the block tops before a move, and
+    #                             the cells the first growth may not choose
     jpick: np.ndarray           # (2, MAX_PICKS) int64
     jw: np.ndarray              # (MAX_PICKS, Q) echo weights of each pick
     jwork: np.ndarray           # (5, W·BT·S·Q), W = 2·NEIGHBOUR_RINGS + 1: tap terms, ℓ per
@@ -1072,7 +1131,7 @@ def _joint_arguments(out, belief, layout, scratch):
     ``out`` (in compiled code and in Python alike)."""
     cells = scratch.cells
     return (cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
-            scratch.jextra[0], scratch.jextra[1], scratch.jcells, scratch.jpick,
+            layout.direct_g, layout.direct_const, layout.direct_gath, scratch.jextra[0], scratch.jextra[1], scratch.jcells, scratch.jpick,
             scratch.jw, scratch.jwork,
             scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
             layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
@@ -1292,21 +1351,29 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
             rgath[:, :, u] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
         n_cells = (2 * NEIGHBOUR_RINGS + 1) * n_sectors
         n_work = max(n_cells * n_taps * n_q, n_q * _cell_row(n_cells))
+        d_g, d_const, d_index = model.direct_tables          # (S, Q, T, N), (S, Q, N)
+        direct_g = np.ascontiguousarray(d_g.transpose(0, 3, 1, 2))
+        direct_const = np.ascontiguousarray(d_const.transpose(0, 2, 1))
+        direct_gath = np.ascontiguousarray(
+            ((d_index // n_bins) * row_width + margin + d_index % n_bins).transpose(0, 3, 1, 2))
     else:
         rsnr = np.zeros((1, 1, 1, 1, 1))
         rgath = np.zeros((1, 1, 1), dtype=np.intp)
         n_work = 1
+        direct_g = np.zeros((1, 1, 1, 1))
+        direct_const = np.zeros((1, 1, 1))
+        direct_gath = np.zeros((1, 1, 1, 1), dtype=np.intp)
     scratch = new_llr_scratch(LLRScratch(    # (the shapes; aligned copies of zeros)
         x, taps, taps32, cells32, loudest, loud, ell, rel, np.zeros((6, n_sectors, n_pad)),
         np.zeros((8, n_pad + 2)), np.zeros((6, n_pad), dtype=np.float32), np.zeros((2, x.size)),
-        np.zeros((10, n_sectors, n_pad)), np.zeros((2, MAX_PICKS), dtype=np.int64),
+        np.zeros((11, n_sectors, n_pad)), np.zeros((2, MAX_PICKS), dtype=np.int64),
         np.zeros((MAX_PICKS, n_q)), np.zeros((5, n_work)), np.zeros((2, n_work), dtype=np.float32)))
     layout = LLRLayout(g_fast, const, g32, const32, const_ref, gather,
                        np.ascontiguousarray(model.inv_background, dtype=float).ravel(),
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
                        int(model.n_front), float(model.log_q), float(model.log_prior_odds),
                        float(limit), int(row_width), int(margin), bool(fused), bool(joint),
-                       rsnr, rgath)
+                       rsnr, rgath, direct_g, direct_const, direct_gath.astype(np.intp))
     return layout, scratch
 
 

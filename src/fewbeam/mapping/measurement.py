@@ -392,6 +392,38 @@ class MeasurementModel:
         gather = np.stack([self.gather[q % n_u] for q in range(n_p * n_u)])
         return g / np.clip(1.0 - g, 1e-300, None), gather
 
+    @functools.cached_property
+    def direct_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each cell's point hypotheses in the beam that hears it loudest: the weights
+        s/(1 + s) (S, Q, T, N) and −Σ ln(1 + s) (S, Q, N) of that beam's taps, and the taps'
+        indices in the flattened (B, K) intensity (S, Q, T, N) (built once).
+
+        The loudest beam of cell (s, n) is the one whose taps' SNR, summed over the cell's
+        quadrature points, is largest: the sector's own beam inside the fan, the nearer
+        side beam's side lobe in a guard.  :meth:`direct_support` reads these.
+        """
+        snr, gather = self._joint_tables                                     # (S, Q, BT, N)
+        n_sectors, n_q, n_taps, n_rings = snr.shape
+        n_beams = self.inv_background.shape[0]
+        n_t = n_taps // n_beams
+        per_beam = snr.reshape(n_sectors, n_q, n_beams, n_t, n_rings).sum(axis=(1, 3))
+        loud = per_beam.argmax(axis=1)                                          # (S, N)
+        tap = loud[:, None, None, :] * n_t + np.arange(n_t)[None, None, :, None]  # (S, 1, T, N)
+        tap = np.broadcast_to(tap, (n_sectors, n_q, n_t, n_rings))
+        s_own = np.take_along_axis(snr, tap, axis=2)
+        g = s_own / (1.0 + s_own)
+        const = -np.log1p(s_own).sum(axis=2)
+        index = np.take_along_axis(np.broadcast_to(gather[None], snr.shape), tap, axis=2)
+        return g, const, index
+
+    def direct_support(self, intensity: np.ndarray) -> np.ndarray:
+        """(S, N) bool: the cells whose loudest beam alone argues for a point there, Λ over
+        that beam's taps only > 0 given no other echo (NumPy; :attr:`direct_tables`)."""
+        g, const, index = self.direct_tables
+        x = (intensity * self.inv_background).ravel()
+        ell = const + np.einsum("sqtn,sqtn->sqn", g, x[index])
+        return logsumexp(ell, axis=1) - self.log_q > 0.0
+
     def _explain_jointly(self, intensity: np.ndarray, belief: np.ndarray) -> np.ndarray:
         """LLR of the grid's cells, the ping explained by a greedy set of obstacles (NumPy).
 
@@ -437,11 +469,14 @@ class MeasurementModel:
             own[:, lo:hi] = np.logaddexp(self.log_face[:, lo:hi] + lam[:, lo:hi],
                                          body[:, lo:hi])
 
-        def grow():
-            """Add the best cell while its ω + Λ̃ is positive; the sum of the gains added."""
+        def grow(among=None):
+            """Add the best cell (of ``among``, if given) while its ω + Λ̃ is positive; the
+            sum of the gains added."""
             added = 0.0
             while len(picks) + len(left_out) < MAX_PICKS:      # MAX_PICKS choices in all
                 gain = np.where(chosen | ~self.informative[None, :], -np.inf, omega + own)
+                if among is not None:
+                    gain = np.where(among, gain, -np.inf)
                 c = np.unravel_index(int(np.argmax(gain)), gain.shape)
                 if not gain[c] > 0.0:
                     break
@@ -458,6 +493,9 @@ class MeasurementModel:
                 rewindow(c[1])
             return added
 
+        # the faces first: cells more likely present than absent whose loudest beam alone
+        # argues for them; then any cell
+        grow(self.direct_support(intensity) & (omega + own > 0.0))
         grow()
         # exchange moves: each cell chosen first in a mapped sector is taken out in turn and
         # the set grown again without it (the cell is never chosen again); the new set is
