@@ -47,6 +47,17 @@ def point_echo(mm, sector, ring, point=0):
     return extra.reshape(mm.inv_background.shape)
 
 
+def two_side_echoes(mm, ring):
+    """One point echo in each side sector of a three-sector fan at ring
+    ``ring``, at the bearing nearest the centre, peaking at SNR 1.2e3 (starboard) and 1e3
+    (port): not a mirror image, so that no two cells tie.  The echoes' SNR per (beam,
+    bin): the intensity is the background times one plus it."""
+    n_p = mm.quadrature_shape[1]
+    starboard = point_echo(mm, 0, ring, point=(n_p - 1) * 2)
+    port = point_echo(mm, 2, ring, point=0)
+    return 1.2e3 * starboard / starboard.max() + 1e3 * port / port.max()
+
+
 def test_the_kernel_matches_its_oracle(scenario):
     mm = scenario.measurement
     assert mm.explanation == "joint"
@@ -129,12 +140,7 @@ def test_two_side_echoes_at_one_range_are_not_left_to_a_centre_point(ring):
     get their whole evidence, the centre next to none."""
     sc = Scenario.build(preset("three-fan"))
     mm = sc.measurement
-    background = 1.0 / mm.inv_background
-    n_p = mm.quadrature_shape[1]
-    starboard = point_echo(mm, 0, ring, point=(n_p - 1) * 2)
-    port = point_echo(mm, 2, ring, point=0)
-    intensity = background * (1.0 + 1.2e3 * starboard / starboard.max()     # not a mirror
-                              + 1e3 * port / port.max())                  # image: no ties
+    intensity = (1.0 + two_side_echoes(mm, ring)) / mm.inv_background
     layout, scratch = mm.layout()
     scratch.jpick[:] = -2
     llr = np.empty(sc.grid.shape)
@@ -157,13 +163,9 @@ def test_two_side_echoes_with_the_centre_beam_silent_are_the_side_cells(ring):
     the side cells explain their beams and the centre is refuted."""
     sc = Scenario.build(preset("three-fan"))
     mm = sc.measurement
-    background = 1.0 / mm.inv_background
-    n_p = mm.quadrature_shape[1]
-    starboard = point_echo(mm, 0, ring, point=(n_p - 1) * 2)
-    port = point_echo(mm, 2, ring, point=0)
-    extra = 1.2e3 * starboard / starboard.max() + 1e3 * port / port.max()
+    extra = two_side_echoes(mm, ring)
     extra[1] = 0.0                                              # the centre beam hears nothing
-    intensity = background * (1.0 + extra)
+    intensity = (1.0 + extra) / mm.inv_background
     belief = sc.grid.initial_belief()
     layout, scratch = mm.layout()
     scratch.jpick[:] = -2

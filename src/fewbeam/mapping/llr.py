@@ -914,11 +914,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const
             gain_s[n] = res[n] + own_s[n] if informative[n] > 0.5 else -1e300
     top_of = cells[4]                   # each block of _PICK_BLOCK rings' largest gain
     n_blocks = -(-n_rings // _PICK_BLOCK)
-    for s in range(n_sectors):
-        for j in range(n_blocks):
-            top_of[s, j] = _block_top(gain[s], j, n_rings)
     # the faces first: each beam's own evidence explained before a cell that only other
-    # beams' lobes argue for may take it up (docs/model.md §4.2, *the search's order*)
+    # beams' lobes argue for may take it up (docs/model.md §4.2, step 2, *the faces first*)
     hidden = cells[10]
     _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, log_q, hidden)
     for s in range(n_sectors):
@@ -1131,8 +1128,8 @@ def _joint_arguments(out, belief, layout, scratch):
     ``out`` (in compiled code and in Python alike)."""
     cells = scratch.cells
     return (cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
-            layout.direct_g, layout.direct_const, layout.direct_gath, scratch.jextra[0], scratch.jextra[1], scratch.jcells, scratch.jpick,
-            scratch.jw, scratch.jwork,
+            layout.direct_g, layout.direct_const, layout.direct_gath, scratch.jextra[0],
+            scratch.jextra[1], scratch.jcells, scratch.jpick, scratch.jw, scratch.jwork,
             scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
             layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
             layout.log_prior_odds, layout.limit, out)

@@ -429,7 +429,9 @@ class MeasurementModel:
 
         The set S starts empty.  While some cell's posterior log-odds ω + Λ̃ is positive
         (Λ̃ given S: the echoes of S, each the mean of its quadrature points weighted by
-        their likelihood, are part of the background), the largest joins S.  Then each cell
+        their likelihood, are part of the background), the largest joins S: first among the
+        cells more likely present than absent whose loudest beam alone argues for them
+        (:meth:`direct_support`), then among all.  Then each cell
         chosen so in a mapped sector is taken out in turn and S grown again without it; the
         new S is kept where its log posterior odds (the sum of its cells' gains as they
         joined) is higher.  At most MAX_PICKS cells are chosen in all.  A cell's LLR is its
