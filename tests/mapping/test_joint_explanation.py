@@ -158,7 +158,7 @@ def test_two_side_echoes_with_the_centre_beam_silent_are_the_side_cells(ring):
     nearest the centre, and nothing in the centre beam: the faces of two obstacles, one on
     either side.  A centre point explains both side beams at once and pays for the silent
     centre beam as a fade; the greedy search over every cell chose it first and, out to
-    26 m, kept it against the exchange move (LLR 50 there, the side cells below zero).  Its
+    26 m, kept it against the exchange move (LLR 50 there, the side cells at most zero).  Its
     own loudest beam, the centre's, argues against it, so the first growth never offers it:
     the side cells explain their beams and the centre is refuted."""
     sc = Scenario.build(preset("three-fan"))
