@@ -10,8 +10,8 @@ against its NumPy oracle.
   search chose first;
 * the same with the centre beam silent: the first growth, among the cells each one's loudest
   beam argues for, explains them by the side cells, and the centre point is never chosen;
-* that first growth's choice (:func:`direct_support`) is each cell's loudest beam's own
-  evidence, the kernel's and the oracle's alike;
+* that first growth's choice (``direct_support``, the oracle's; the kernel's is checked
+  through the LLRs above) reads the beam aimed into the cell's sector, and that beam only;
 * where no echo is heard, both explanations agree;
 * believed cells behind a loud face join the explanation as its body and add no echo.
 """
@@ -174,26 +174,30 @@ def test_two_side_echoes_with_the_centre_beam_silent_are_the_side_cells(ring):
     near = slice(ring - 1, ring + 2)
     assert llr[0, near].max() > 23.0 and llr[2, near].max() > 23.0
     assert np.all(llr[1, near] < 0.0)
-    chosen = [int(n) for s, n in scratch.jpick.T if s == 1]
-    assert not any(abs(n - ring) <= 1 for n in chosen)          # never in the set
+    final = [int(n) for s, n in scratch.jpick.T if s == 1]     # (left out or rejected: −1)
+    assert not any(abs(n - ring) <= 1 for n in final)           # not in the final set
     np.testing.assert_allclose(llr, mm.llr_reference(intensity, belief), rtol=1e-4, atol=1e-3)
 
 
-def test_direct_support_is_the_loudest_beams_own_evidence(scenario):
-    """A point echo of cell (s, n) heard in the beam that hears that cell loudest supports
-    it; with that beam's row set to the background (and the others kept) it does not."""
+def test_direct_support_reads_the_beam_aimed_into_the_sector(scenario):
+    """The model's own point echo of a mapped cell supports it; with the row of the beam
+    aimed into its sector set to the background, the others kept, it does not, and with any
+    other beam's row so set (one that hears the echo too, through its skirt) it still does."""
     mm = scenario.measurement
+    sonar = scenario.simulator.sonar
     background = 1.0 / mm.inv_background
-    snr, _ = mm._joint_tables
-    n_beams = background.shape[0]
+    edges = scenario.grid.sector_edges_rad
     for sector in range(mm.n_mapped):
+        aimed = [b for b, beam in enumerate(sonar.beams)
+                 if edges[sector, 0] <= beam.azimuth_rad <= edges[sector, 1]]
+        assert len(aimed) == 1
         for ring in (40, 100):
-            per_beam = snr[sector, :, :, ring].reshape(snr.shape[1], n_beams, -1).sum(axis=(0, 2))
-            loud = int(np.argmax(per_beam))
-            intensity = background * (1.0 + 1e3 * point_echo(mm, sector, ring, point=2))
+            intensity = background * (1.0 + point_echo(mm, sector, ring, point=2))
             assert mm.direct_support(intensity)[sector, ring]
-            intensity[loud] = background[loud]
-            assert not mm.direct_support(intensity)[sector, ring]
+            for b in range(len(sonar.beams)):
+                silent = intensity.copy()
+                silent[b] = background[b]
+                assert mm.direct_support(silent)[sector, ring] == (b != aimed[0])
 
 
 def test_where_nothing_is_heard_both_explanations_agree(scenario):

@@ -810,8 +810,7 @@ def _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, lo
     the ping alone (ω + Λ̃ ≤ 0), and those whose loudest beam alone does not argue for a point
     there (Λ over that beam's taps, given no other echo, ≤ 0: Σ_q e^{ℓ_q} ≤ Q); 0 elsewhere.
     ``direct_g``, ``direct_const``, ``direct_gath`` (S, N, Q, T), (S, N, Q), (S, N, Q, T):
-    :attr:`~fewbeam.mapping.measurement.MeasurementModel.direct_tables`, the taps' indices
-    into ``x``."""
+    ``MeasurementModel._direct_tables``, the taps' indices into ``x``."""
     n_sectors, n_rings, n_q, n_t = direct_g.shape
     for s in range(n_sectors):
         for n in range(n_rings):
@@ -851,7 +850,7 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const
     The set S starts empty; the cell whose posterior log-odds ω + Λ̃ (Λ̃ given S) is largest
     and positive joins it, its echo (the mean of its quadrature points weighted by their
     likelihood) becomes part of the background, and the cells that share its bins are
-    evaluated again; until no cell is more likely present than absent.  The set grows so
+    evaluated again; until no cell is more likely present than absent.  The set is grown
     twice: first among the cells whose loudest beam alone argues for them (the faces each
     beam hears, :func:`_hide_indirect`), then among all.  Then each cell the
     search chose first in a mapped sector is taken out in turn, and the set grown again
@@ -1012,7 +1011,7 @@ class LLRLayout(NamedTuple):
     #                             padded intensity (the same at every bearing, in every sector)
     direct_g: np.ndarray        # (S, N, Q, T) s/(1 + s) of each cell's loudest beam's taps,
     direct_const: np.ndarray    # (S, N, Q) their −Σ ln(1 + s), and (S, N, Q, T) where they
-    direct_gath: np.ndarray     # are read in the padded intensity (MeasurementModel.direct_tables)
+    direct_gath: np.ndarray     # are read in the padded intensity (the model's _direct_tables)
 
 
 class LLRScratch(NamedTuple):
@@ -1344,15 +1343,14 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         rsnr = np.ascontiguousarray(snr.transpose(4, 3, 2, 1, 0))
         rgath = np.empty((n_rings, n_taps, n_u), dtype=np.intp)  # the same in every sector
         for u in range(n_u):
-            flat = model.gather[u]                                   # (BT, N) b·K + k
-            rgath[:, :, u] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
+            rgath[:, :, u] = _padded(model.gather[u], n_bins, row_width, margin).T  # (BT, N)
         n_cells = (2 * NEIGHBOUR_RINGS + 1) * n_sectors
         n_work = max(n_cells * n_taps * n_q, n_q * _cell_row(n_cells))
-        d_g, d_const, d_index = model.direct_tables          # (S, Q, T, N), (S, Q, N)
+        d_g, d_const, d_index = model._direct_tables         # (S, Q, T, N), (S, Q, N)
         direct_g = np.ascontiguousarray(d_g.transpose(0, 3, 1, 2))
         direct_const = np.ascontiguousarray(d_const.transpose(0, 2, 1))
         direct_gath = np.ascontiguousarray(
-            ((d_index // n_bins) * row_width + margin + d_index % n_bins).transpose(0, 3, 1, 2))
+            _padded(d_index, n_bins, row_width, margin).transpose(0, 3, 1, 2), dtype=np.intp)
     else:
         rsnr = np.zeros((1, 1, 1, 1, 1))
         rgath = np.zeros((1, 1, 1), dtype=np.intp)
@@ -1370,8 +1368,14 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
                        int(model.n_front), float(model.log_q), float(model.log_prior_odds),
                        float(limit), int(row_width), int(margin), bool(fused), bool(joint),
-                       rsnr, rgath, direct_g, direct_const, direct_gath.astype(np.intp))
+                       rsnr, rgath, direct_g, direct_const, direct_gath)
     return layout, scratch
+
+
+def _padded(flat, n_bins: int, row_width: int, margin: int) -> np.ndarray:
+    """Indices b·K + k into a flattened (B, K) intensity, as indices into the padded rows of
+    ``row_width`` after a margin of ``margin`` that the compiled LLR reads."""
+    return (flat // n_bins) * row_width + margin + flat % n_bins
 
 
 SCRATCH_ALIGN = 64

@@ -393,14 +393,15 @@ class MeasurementModel:
         return g / np.clip(1.0 - g, 1e-300, None), gather
 
     @functools.cached_property
-    def direct_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _direct_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each cell's point hypotheses in the beam that hears it loudest: the weights
         s/(1 + s) (S, Q, T, N) and −Σ ln(1 + s) (S, Q, N) of that beam's taps, and the taps'
         indices in the flattened (B, K) intensity (S, Q, T, N) (built once).
 
         The loudest beam of cell (s, n) is the one whose taps' SNR, summed over the cell's
         quadrature points, is largest: the sector's own beam inside the fan, the nearer
-        side beam's side lobe in a guard.  :meth:`direct_support` reads these.
+        side beam's skirt in a guard.  :meth:`direct_support` and the compiled kernel
+        (:func:`~fewbeam.mapping.llr.prepare_llr`) read these.
         """
         snr, gather = self._joint_tables                                     # (S, Q, BT, N)
         n_sectors, n_q, n_taps, n_rings = snr.shape
@@ -418,8 +419,8 @@ class MeasurementModel:
 
     def direct_support(self, intensity: np.ndarray) -> np.ndarray:
         """(S, N) bool: the cells whose loudest beam alone argues for a point there, Λ over
-        that beam's taps only > 0 given no other echo (NumPy; :attr:`direct_tables`)."""
-        g, const, index = self.direct_tables
+        that beam's taps only > 0 given no other echo (NumPy)."""
+        g, const, index = self._direct_tables
         x = (intensity * self.inv_background).ravel()
         ell = const + np.einsum("sqtn,sqtn->sqn", g, x[index])
         return logsumexp(ell, axis=1) - self.log_q > 0.0
