@@ -810,7 +810,7 @@ def _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, lo
     the ping alone (ω + Λ̃ ≤ 0), and those whose loudest beam alone does not argue for a point
     there (Λ over that beam's taps, given no other echo, ≤ 0: Σ_q e^{ℓ_q} ≤ Q); 0 elsewhere.
     ``direct_g``, ``direct_const``, ``direct_gath`` (S, N, Q, T), (S, N, Q), (S, N, Q, T):
-    ``MeasurementModel._direct_tables``, the taps' indices into ``x``."""
+    ``MeasurementModel.direct_tables``, the taps' indices into ``x``."""
     n_sectors, n_rings, n_q, n_t = direct_g.shape
     for s in range(n_sectors):
         for n in range(n_rings):
@@ -1011,7 +1011,7 @@ class LLRLayout(NamedTuple):
     #                             padded intensity (the same at every bearing, in every sector)
     direct_g: np.ndarray        # (S, N, Q, T) s/(1 + s) of each cell's loudest beam's taps,
     direct_const: np.ndarray    # (S, N, Q) their −Σ ln(1 + s), and (S, N, Q, T) where they
-    direct_gath: np.ndarray     # are read in the padded intensity (the model's _direct_tables)
+    direct_gath: np.ndarray     # are read in the padded intensity (the model's direct_tables)
 
 
 class LLRScratch(NamedTuple):
@@ -1346,7 +1346,7 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
             rgath[:, :, u] = _padded(model.gather[u], n_bins, row_width, margin).T  # (BT, N)
         n_cells = (2 * NEIGHBOUR_RINGS + 1) * n_sectors
         n_work = max(n_cells * n_taps * n_q, n_q * _cell_row(n_cells))
-        d_g, d_const, d_index = model._direct_tables         # (S, Q, T, N), (S, Q, N)
+        d_g, d_const, d_index = model.direct_tables          # (S, Q, T, N), (S, Q, N)
         direct_g = np.ascontiguousarray(d_g.transpose(0, 3, 1, 2))
         direct_const = np.ascontiguousarray(d_const.transpose(0, 2, 1))
         direct_gath = np.ascontiguousarray(

@@ -393,7 +393,7 @@ class MeasurementModel:
         return g / np.clip(1.0 - g, 1e-300, None), gather
 
     @functools.cached_property
-    def _direct_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def direct_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each cell's point hypotheses in the beam that hears it loudest: the weights
         s/(1 + s) (S, Q, T, N) and −Σ ln(1 + s) (S, Q, N) of that beam's taps, and the taps'
         indices in the flattened (B, K) intensity (S, Q, T, N) (built once).
@@ -420,7 +420,7 @@ class MeasurementModel:
     def direct_support(self, intensity: np.ndarray) -> np.ndarray:
         """(S, N) bool: the cells whose loudest beam alone argues for a point there, Λ over
         that beam's taps only > 0 given no other echo (NumPy)."""
-        g, const, index = self._direct_tables
+        g, const, index = self.direct_tables
         x = (intensity * self.inv_background).ravel()
         ell = const + np.einsum("sqtn,sqtn->sqn", g, x[index])
         return logsumexp(ell, axis=1) - self.log_q > 0.0
