@@ -804,14 +804,26 @@ def _copy_rings(saved, lam, own, gain, top_of, lo, hi, direction):
 
 
 @inline
-def _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, log_q, hidden):
+def _direct_ell(x, rgath, direct_g, direct_const, direct_tap, s, n, q):
+    """ℓ of quadrature point q of cell (s, n) over its loudest beam's taps alone, given no
+    other echo (``rgath``: where each tap is read; ``direct_tap``: that beam's first tap)."""
+    u = q % rgath.shape[2]
+    ell = direct_const[s, n, q]
+    for t in range(direct_g.shape[3]):
+        ell += direct_g[s, n, q, t] * x[rgath[n, direct_tap[s, n] + t, u]]
+    return ell
+
+
+@inline
+def _hide_indirect(x, rgath, direct_g, direct_const, direct_tap, gain, informative, log_q,
+                   hidden):
     """Mark (``hidden`` 1) and take out of the search (``gain`` −1e300) the informative cells
     that the first growth may not choose: those not more likely present than absent given
     the ping alone (ω + Λ̃ ≤ 0), and those whose loudest beam alone does not argue for a point
     there (Λ over that beam's taps, given no other echo, ≤ 0: Σ_q e^{ℓ_q} ≤ Q); 0 elsewhere.
-    ``direct_g``, ``direct_const``, ``direct_gath`` (S, N, Q, T), (S, N, Q), (S, N, Q, T):
-    ``MeasurementModel.direct_tables``, the taps' indices into ``x``."""
-    n_sectors, n_rings, n_q, n_t = direct_g.shape
+    ``direct_g``, ``direct_const``, ``direct_tap`` (S, N, Q, T), (S, N, Q), (S, N):
+    ``MeasurementModel.direct_tables``, the beam as its first tap."""
+    n_sectors, n_rings, n_q = direct_const.shape
     for s in range(n_sectors):
         for n in range(n_rings):
             hidden[s, n] = 0.0
@@ -821,19 +833,15 @@ def _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, lo
             if gain[s, n] > 0.0:
                 top = -1e300
                 for q in range(n_q):
-                    ell = direct_const[s, n, q]
-                    for t in range(n_t):
-                        ell += direct_g[s, n, q, t] * x[direct_gath[s, n, q, t]]
-                    top = max(top, ell)
+                    top = max(top, _direct_ell(x, rgath, direct_g, direct_const, direct_tap,
+                                               s, n, q))
                 if top > log_q:                 # one point alone: Σ_q e^{ℓ_q} > Q
                     supported = True
                 elif top > 0.0:
                     tot = 0.0
                     for q in range(n_q):
-                        ell = direct_const[s, n, q]
-                        for t in range(n_t):
-                            ell += direct_g[s, n, q, t] * x[direct_gath[s, n, q, t]]
-                        tot += math.exp(ell - top)
+                        tot += math.exp(_direct_ell(x, rgath, direct_g, direct_const,
+                                                    direct_tap, s, n, q) - top)
                     supported = top + math.log(tot) - log_q > 0.0
             if not supported:
                 hidden[s, n] = 1.0
@@ -841,7 +849,7 @@ def _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, lo
 
 
 @jit(fastmath=FASTMATH, error_model="numpy")
-def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const, direct_gath,
+def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const, direct_tap,
                      extra, extra_saved, cells, pick, w, rwork, r32, work32, log_face, log_body,
                      ring_params, n_mapped, n_front, log_q, log_prior_odds, limit, out):
     """LLR of the mapped cells, explaining the ping by a set of obstacles chosen greedily,
@@ -916,7 +924,8 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const
     # the faces first: each beam's own evidence explained before a cell that only other
     # beams' lobes argue for may take it up (docs/model.md §4.2, step 2, *the faces first*)
     hidden = cells[10]
-    _hide_indirect(x, direct_g, direct_const, direct_gath, gain, informative, log_q, hidden)
+    _hide_indirect(x, rgath, direct_g, direct_const, direct_tap, gain, informative, log_q,
+                   hidden)
     for s in range(n_sectors):
         for j in range(n_blocks):
             top_of[s, j] = _block_top(gain[s], j, n_rings)
@@ -1010,8 +1019,8 @@ class LLRLayout(NamedTuple):
     rgath: np.ndarray           # (N, BT, U) where each range point's tap is read in the
     #                             padded intensity (the same at every bearing, in every sector)
     direct_g: np.ndarray        # (S, N, Q, T) s/(1 + s) of each cell's loudest beam's taps,
-    direct_const: np.ndarray    # (S, N, Q) their −Σ ln(1 + s), and (S, N, Q, T) where they
-    direct_gath: np.ndarray     # are read in the padded intensity (the model's direct_tables)
+    direct_const: np.ndarray    # (S, N, Q) their −Σ ln(1 + s), and (S, N) that beam's first
+    direct_tap: np.ndarray      # tap of the B·T (the model's direct_tables; read via rgath)
 
 
 class LLRScratch(NamedTuple):
@@ -1127,7 +1136,7 @@ def _joint_arguments(out, belief, layout, scratch):
     ``out`` (in compiled code and in Python alike)."""
     cells = scratch.cells
     return (cells[0], cells[1], belief, scratch.x, layout.rsnr, layout.rgath,
-            layout.direct_g, layout.direct_const, layout.direct_gath, scratch.jextra[0],
+            layout.direct_g, layout.direct_const, layout.direct_tap, scratch.jextra[0],
             scratch.jextra[1], scratch.jcells, scratch.jpick, scratch.jw, scratch.jwork,
             scratch.jwork32, scratch.work32, layout.log_face, layout.log_body,
             layout.ring_params, layout.n_mapped, layout.n_front, layout.log_q,
@@ -1343,21 +1352,21 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
         rsnr = np.ascontiguousarray(snr.transpose(4, 3, 2, 1, 0))
         rgath = np.empty((n_rings, n_taps, n_u), dtype=np.intp)  # the same in every sector
         for u in range(n_u):
-            rgath[:, :, u] = _padded(model.gather[u], n_bins, row_width, margin).T  # (BT, N)
+            flat = model.gather[u]                                   # (BT, N) b·K + k
+            rgath[:, :, u] = ((flat // n_bins) * row_width + margin + flat % n_bins).T
         n_cells = (2 * NEIGHBOUR_RINGS + 1) * n_sectors
         n_work = max(n_cells * n_taps * n_q, n_q * _cell_row(n_cells))
-        d_g, d_const, d_index = model.direct_tables          # (S, Q, T, N), (S, Q, N)
+        d_g, d_const, d_beam = model.direct_tables           # (S, Q, T, N), (S, Q, N), (S, N)
         direct_g = np.ascontiguousarray(d_g.transpose(0, 3, 1, 2))
         direct_const = np.ascontiguousarray(d_const.transpose(0, 2, 1))
-        direct_gath = np.ascontiguousarray(
-            _padded(d_index, n_bins, row_width, margin).transpose(0, 3, 1, 2), dtype=np.intp)
+        direct_tap = np.ascontiguousarray(d_beam * d_g.shape[2], dtype=np.intp)
     else:
         rsnr = np.zeros((1, 1, 1, 1, 1))
         rgath = np.zeros((1, 1, 1), dtype=np.intp)
         n_work = 1
         direct_g = np.zeros((1, 1, 1, 1))
         direct_const = np.zeros((1, 1, 1))
-        direct_gath = np.zeros((1, 1, 1, 1), dtype=np.intp)
+        direct_tap = np.zeros((1, 1), dtype=np.intp)
     scratch = new_llr_scratch(LLRScratch(    # (the shapes; aligned copies of zeros)
         x, taps, taps32, cells32, loudest, loud, ell, rel, np.zeros((6, n_sectors, n_pad)),
         np.zeros((8, n_pad + 2)), np.zeros((6, n_pad), dtype=np.float32), np.zeros((2, x.size)),
@@ -1368,14 +1377,8 @@ def prepare_llr(model, limit: float, *, fused: bool | None = None
                        ring_params, log_face, log_body, int(n_p), int(model.n_mapped),
                        int(model.n_front), float(model.log_q), float(model.log_prior_odds),
                        float(limit), int(row_width), int(margin), bool(fused), bool(joint),
-                       rsnr, rgath, direct_g, direct_const, direct_gath)
+                       rsnr, rgath, direct_g, direct_const, direct_tap)
     return layout, scratch
-
-
-def _padded(flat, n_bins: int, row_width: int, margin: int) -> np.ndarray:
-    """Indices b·K + k into a flattened (B, K) intensity, as indices into the padded rows of
-    ``row_width`` after a margin of ``margin`` that the compiled LLR reads."""
-    return (flat // n_bins) * row_width + margin + flat % n_bins
 
 
 SCRATCH_ALIGN = 64

@@ -395,15 +395,15 @@ class MeasurementModel:
     @functools.cached_property
     def direct_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each cell's point hypotheses in the beam that hears it loudest: the weights
-        s/(1 + s) (S, Q, T, N) and −Σ ln(1 + s) (S, Q, N) of that beam's taps, and the taps'
-        indices in the flattened (B, K) intensity (S, Q, T, N) (built once).
+        s/(1 + s) (S, Q, T, N) and −Σ ln(1 + s) (S, Q, N) of that beam's taps, and that
+        beam (S, N) (built once); its taps are b·T … b·T + T − 1 of the B·T.
 
         The loudest beam of cell (s, n) is the one whose taps' SNR, summed over the cell's
         quadrature points, is largest: the sector's own beam inside the fan, the nearer
         side beam's skirt in a guard.  :meth:`direct_support` and the compiled kernel
         (:func:`~fewbeam.mapping.llr.prepare_llr`) read these.
         """
-        snr, gather = self._joint_tables                                     # (S, Q, BT, N)
+        snr, _ = self._joint_tables                                          # (S, Q, BT, N)
         n_sectors, n_q, n_taps, n_rings = snr.shape
         n_beams = self.inv_background.shape[0]
         n_t = n_taps // n_beams
@@ -412,15 +412,16 @@ class MeasurementModel:
         tap = loud[:, None, None, :] * n_t + np.arange(n_t)[None, None, :, None]  # (S, 1, T, N)
         tap = np.broadcast_to(tap, (n_sectors, n_q, n_t, n_rings))
         s_own = np.take_along_axis(snr, tap, axis=2)
-        g = s_own / (1.0 + s_own)
-        const = -np.log1p(s_own).sum(axis=2)
-        index = np.take_along_axis(np.broadcast_to(gather[None], snr.shape), tap, axis=2)
-        return g, const, index
+        return s_own / (1.0 + s_own), -np.log1p(s_own).sum(axis=2), loud
 
     def direct_support(self, intensity: np.ndarray) -> np.ndarray:
         """(S, N) bool: the cells whose loudest beam alone argues for a point there, Λ over
         that beam's taps only > 0 given no other echo (NumPy)."""
-        g, const, index = self.direct_tables
+        g, const, loud = self.direct_tables
+        _, gather = self._joint_tables                                        # (Q, BT, N)
+        n_t = g.shape[2]
+        tap = loud[:, None, None, :] * n_t + np.arange(n_t)[None, None, :, None]  # (S, 1, T, N)
+        index = np.take_along_axis(gather[None], tap, axis=2)                 # (S, Q, T, N)
         x = (intensity * self.inv_background).ravel()
         ell = const + np.einsum("sqtn,sqtn->sqn", g, x[index])
         return logsumexp(ell, axis=1) - self.log_q > 0.0
