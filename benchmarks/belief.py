@@ -62,6 +62,12 @@
                   and, with a bearing spread of ± ``--spread`` quadrature spacings, by the
                   coverage's lateral term; the calibration rows of today's belief, of the
                   bearing-carrying rotation, and of both (docs/model.md §4.4);
+``terms``         per sector in a band (``--band LO HI``), the coverage's cell-pings in
+                  [0.5, 0.9) by the term that sets them (the cell's own belief, the ring
+                  behind, the body behind a nearer face, a face across either edge): how
+                  many, what they predict, how often they are occupied; then the body
+                  term's, by depth d behind the nearest face ring, in that bin and at ≥ 0.1,
+                  beside h[d] mid-band (docs/belief-log.md §10);
 ``collisions``    the density experiment's maps at ``--obstacles`` obstacles (the maps of
                   ``fewbeam reproduce --seed S``): each sonar's outcomes, and for the
                   collisions of ``--sonar`` the last ``--last`` pings before them, replayed
@@ -94,7 +100,12 @@ import fewbeam.sonar
 from fewbeam.avoidance import command_level
 from fewbeam.campaign import calibration as cal
 from fewbeam.episode import run_episode
-from fewbeam.mapping.coverage import body_extent_table, coverage, coverage_tables
+from fewbeam.mapping.coverage import (
+    body_extent_table,
+    coverage,
+    coverage_tables,
+    coverage_terms,
+)
 from fewbeam.mapping.measurement import BEARING_POINTS, EXPLANATIONS, GUARD_SPAN_DEG, RANGE_POINTS
 from fewbeam.scenario import YAW_LEVELS
 from fewbeam.world import Obstacles, Pose
@@ -939,6 +950,68 @@ def bearing(sonar: str, maps: int, seed: int, *, evidence: float, spread: float)
             print("  " + line)
 
 
+TERM_NAMES = ("own", "behind", "body", "starboard", "port")
+"""The coverage's terms as ``terms`` prints them (:class:`~fewbeam.mapping.coverage.CoverageTerms`;
+the last two: a face across the edge to starboard, to port)."""
+
+
+def terms(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
+          bin_: tuple[float, float] = (0.5, 0.9)) -> None:
+    """Which of the coverage's terms sets its cells in ``bin_``, and each one's reliability."""
+    sc = cal.scenario_of(sonar)
+    grid = sc.grid
+    tables = coverage_tables(grid, sc.measurement.obstacle_radius_m)
+    depth = tables[0].shape[0]
+    rings = (grid.ring_centres_m >= band[0]) & (grid.ring_centres_m < band[1])
+    by_term = np.zeros((grid.n_sectors, len(TERM_NAMES), 3))          # (count, Σ value, occupied)
+    by_depth = np.zeros((grid.n_sectors, 2, depth, 3))                # in bin_, and at ≥ 0.1
+    for _, _, _, beliefs, _, _, gap in _episodes(sonar, maps, seed):
+        occupied = (gap <= grid.cell_length_m).any(axis=1)[..., rings]
+        t = coverage_terms(beliefs, *tables)
+        stacked = np.stack([t.own, t.behind, t.body, t.lateral[0], t.lateral[1]])[..., rings]
+        value = stacked.max(axis=0)
+        setter = stacked.argmax(axis=0)
+        nearest = beliefs.copy()
+        nearest[..., 1:] *= 1.0 - beliefs[..., :-1]
+        n = grid.n_rings
+        best = np.zeros_like(beliefs)
+        at = np.zeros(beliefs.shape, dtype=int)                       # the d that sets the body
+        for d in range(1, min(depth, n)):
+            v = np.zeros_like(beliefs)
+            v[..., d:] = nearest[..., :n - d] * tables[0][d, :, d:]
+            up = v > best
+            best[up] = v[up]
+            at[up] = d
+        at = at[..., rings]
+        in_bin = (value >= bin_[0]) & (value < bin_[1])
+        for s in range(grid.n_sectors):
+            v, o, k = value[:, s], occupied[:, s], setter[:, s]
+            for term in range(len(TERM_NAMES)):
+                m = in_bin[:, s] & (k == term)
+                by_term[s, term] += (m.sum(), v[m].sum(), o[m].sum())
+            for row, m in enumerate((in_bin[:, s], value[:, s] >= 0.1)):
+                for d in range(1, depth):
+                    sel = m & (k == 2) & (at[:, s] == d)
+                    by_depth[s, row, d] += (sel.sum(), v[sel].sum(), o[sel].sum())
+    mid = int(np.searchsorted(grid.ring_centres_m, 0.5 * (band[0] + band[1])))
+    print(f"{sonar}, {maps} maps, seed {seed}, {band[0]:g}–{band[1]:g} m: the coverage's "
+          f"cell-pings in [{bin_[0]:g}, {bin_[1]:g}) by the term that sets them; count: mean "
+          f"coverage → occupied")
+    for s in range(grid.n_sectors):
+        parts = [f"{name} {int(c)}: {v / c:.3f} → {o / c:.3f}"
+                 for name, (c, v, o) in zip(TERM_NAMES, by_term[s], strict=True) if c]
+        print(f"  sector {s}: " + "; ".join(parts))
+    print(f"  the body term by depth d behind the nearest face ring (in the bin | at ≥ 0.1 | "
+          f"h[d] at {grid.ring_centres_m[mid]:.0f} m)")
+    for s in range(grid.n_sectors):
+        print(f"  sector {s}:")
+        for d in range(1, depth):
+            cells = []
+            for c, v, o in by_depth[s, :, d]:
+                cells.append(f"{int(c):6d} {v / c:.3f} → {o / c:.3f}" if c else f"{0:6d}")
+            print(f"    d = {d:2d}: " + " | ".join(cells) + f" | {tables[0][d, s, mid]:.3f}")
+
+
 def collisions(sonar: str, maps: int, seed: int, *, obstacles: int, last: int) -> None:
     from fewbeam.campaign.experiments import load_experiment
     from fewbeam.campaign.runner import scenario_for, streams
@@ -992,7 +1065,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
                                          "localise", "retention", "oneping", "ghosts",
-                                         "stale", "confident", "bearing", "collisions"))
+                                         "stale", "confident", "bearing", "terms",
+                                         "collisions"))
     parser.add_argument("--sonar", default="three-fan",
                         help="behind-faces, sectors, retention, ghosts, stale, bearing: a preset "
                         "[three-fan]")
@@ -1009,7 +1083,7 @@ def main() -> int:
                         help="oneping: simulate each obstacle as one point at its nearest point")
     parser.add_argument("--band", type=float, nargs=2, default=(10.0, 20.0),
                         metavar=("LO", "HI"),
-                        help="ghosts, stale, confident: range band, m [10 20]")
+                        help="ghosts, stale, confident, terms: range band, m [10 20]")
     parser.add_argument("--cases", type=int, default=12,
                         help="ghosts: false cell-pings scored with discs [12]")
     parser.add_argument("--evidence", type=float, default=1.0,
@@ -1022,7 +1096,9 @@ def main() -> int:
     parser.add_argument("--last", type=int, default=8,
                         help="collisions: pings shown before each collision [8]")
     args = parser.parse_args()
-    if args.what == "collisions":
+    if args.what == "terms":
+        terms(args.sonar, args.maps, args.seed, band=tuple(args.band))
+    elif args.what == "collisions":
         collisions(args.sonar, args.maps, args.seed, obstacles=args.obstacles, last=args.last)
     elif args.what == "bearing":
         bearing(args.sonar, args.maps, args.seed, evidence=args.evidence, spread=args.spread)

@@ -201,6 +201,54 @@ def coverage_tables(grid: PolarGrid, obstacle_radius_m: float
             lateral_evidence(grid, obstacle_radius_m))
 
 
+class CoverageTerms(NamedTuple):
+    """The candidates of which the coverage is the largest (:func:`coverage_terms`), each of
+    the belief's shape."""
+
+    own: np.ndarray             # p_i: the cell's own belief
+    behind: np.ndarray          # p_{i+1}: a face in the ring just behind reaches ring i
+    body: np.ndarray            # max_d w_{i−d}·h[d]: the body behind a nearer face
+    lateral: np.ndarray         # (2, ...) the largest L (or L') from the neighbour to
+    #                             starboard, to port: 0 where not counted
+
+
+def coverage_terms(belief: np.ndarray, table: np.ndarray, lateral: np.ndarray | None = None,
+                   evidence: LateralEvidence | None = None) -> CoverageTerms:
+    """The terms of :func:`coverage`, apart: which one sets a cell's coverage, and how
+    calibrated each is, is what ``python -m benchmarks.belief terms`` measures."""
+    belief = np.asarray(belief, dtype=float)
+    if belief.shape[-2:] != table.shape[1:]:
+        raise ValueError(f"belief of cells {belief.shape[-2:]} and a table for "
+                         f"{table.shape[1:]}: not the same grid")
+    n = belief.shape[-1]
+    nearest = belief.copy()                       # w_j = p_j (1 − p_{j−1})
+    nearest[..., 1:] *= 1.0 - belief[..., :-1]
+    body = np.zeros_like(belief)
+    for d in range(1, min(table.shape[0], n)):
+        np.maximum(body[..., d:], nearest[..., :n - d] * table[d, :, d:], out=body[..., d:])
+    behind = np.zeros_like(belief)
+    behind[..., :-1] = belief[..., 1:]
+    sides = np.zeros((2,) + belief.shape)
+    if lateral is not None:
+        if lateral.shape[1] != belief.shape[-2] or lateral.shape[3] != n:
+            raise ValueError(f"belief of cells {belief.shape[-2:]} and a lateral table for "
+                             f"{(lateral.shape[1], lateral.shape[3])}: not the same grid")
+        if evidence is not None and evidence.share.shape != (belief.shape[-2], 2, n):
+            raise ValueError(f"belief of cells {belief.shape[-2:]} and lateral evidence for "
+                             f"{evidence.share.shape[::2]}: not the same grid")
+        for k in (0, 1):                          # the neighbour to starboard, to port
+            here, there = (slice(1, None), slice(None, -1)) if k == 0 else \
+                (slice(None, -1), slice(1, None))
+            reach = sides[k]                      # the largest L from that neighbour
+            for d in range(min(lateral.shape[0], n)):
+                np.maximum(reach[..., here, d:], nearest[..., there, :n - d]
+                           * lateral[d, here, k, d:], out=reach[..., here, d:])
+            if evidence is not None:
+                sides[k] = _weigh_by_evidence(reach, belief, evidence.log_prior_odds,
+                                              evidence.share[:, k])
+    return CoverageTerms(belief.copy(), behind, body, sides)
+
+
 def coverage(belief: np.ndarray, table: np.ndarray, lateral: np.ndarray | None = None,
              evidence: LateralEvidence | None = None) -> np.ndarray:
     """The coverage marginal of ``belief`` (..., n_sectors, n_rings) with the body table
@@ -218,7 +266,8 @@ def coverage(belief: np.ndarray, table: np.ndarray, lateral: np.ndarray | None =
     neighbour k; and, for every d ≤ D, w_{i−d}·h[d, ·, i] with
     w_j = p_j·(1 − p_{j−1}) the belief that ring j is the *nearest* ring of a face: the
     joint explanation of a ping puts one obstacle's face, 1–2 m deep in range, in several
-    adjacent rings, and its body is measured from the first of them.
+    adjacent rings, and its body is measured from the first of them
+    (:func:`coverage_terms`: each apart).
 
     >>> from fewbeam.mapping.grid import PolarGrid
     >>> grid = PolarGrid(np.array([[-0.1, 0.1]]), 1.0, 10)
@@ -227,36 +276,9 @@ def coverage(belief: np.ndarray, table: np.ndarray, lateral: np.ndarray | None =
     >>> c[0, :2].tolist() == [0.01] * 2, float(c[0, 2]), bool(c[0, 4] > 0.9), float(c[0, 6])
     (True, 0.98, True, 0.01)
     """
-    belief = np.asarray(belief, dtype=float)
-    if belief.shape[-2:] != table.shape[1:]:
-        raise ValueError(f"belief of cells {belief.shape[-2:]} and a table for "
-                         f"{table.shape[1:]}: not the same grid")
-    out = belief.copy()
-    n = belief.shape[-1]
-    nearest = belief.copy()                       # w_j = p_j (1 − p_{j−1})
-    nearest[..., 1:] *= 1.0 - belief[..., :-1]
-    for d in range(1, min(table.shape[0], n)):
-        np.maximum(out[..., d:], nearest[..., :n - d] * table[d, :, d:], out=out[..., d:])
-    np.maximum(out[..., :-1], belief[..., 1:], out=out[..., :-1])
-    if lateral is not None:
-        if lateral.shape[1] != belief.shape[-2] or lateral.shape[3] != n:
-            raise ValueError(f"belief of cells {belief.shape[-2:]} and a lateral table for "
-                             f"{(lateral.shape[1], lateral.shape[3])}: not the same grid")
-        if evidence is not None and evidence.share.shape != (belief.shape[-2], 2, n):
-            raise ValueError(f"belief of cells {belief.shape[-2:]} and lateral evidence for "
-                             f"{evidence.share.shape[::2]}: not the same grid")
-        for k in (0, 1):                          # the neighbour to starboard, to port
-            here, there = (slice(1, None), slice(None, -1)) if k == 0 else \
-                (slice(None, -1), slice(1, None))
-            reach = np.zeros_like(out)            # the largest L from that neighbour
-            for d in range(min(lateral.shape[0], n)):
-                np.maximum(reach[..., here, d:], nearest[..., there, :n - d]
-                           * lateral[d, here, k, d:], out=reach[..., here, d:])
-            if evidence is not None:
-                reach = _weigh_by_evidence(reach, belief, evidence.log_prior_odds,
-                                           evidence.share[:, k])
-            np.maximum(out, reach, out=out)
-    return out
+    terms = coverage_terms(belief, table, lateral, evidence)
+    out = np.maximum(np.maximum(terms.own, terms.behind), terms.body)
+    return np.maximum(out, terms.lateral.max(axis=0))
 
 
 def _weigh_by_evidence(reach: np.ndarray, belief: np.ndarray, log_prior_odds: np.ndarray,
