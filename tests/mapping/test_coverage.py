@@ -16,6 +16,7 @@ from fewbeam.mapping.coverage import (
     coverage_lateral_table,
     coverage_table,
     coverage_tables,
+    coverage_terms,
     lateral_evidence,
     lateral_extent_table,
 )
@@ -278,3 +279,21 @@ def test_a_certain_reach_stays_certain_and_a_wrong_grid_is_refused(fan_grid):
     small = PolarGrid(np.array([[-0.1, 0.0], [0.0, 0.3]]), 1.0, fan_grid.n_rings)
     with pytest.raises(ValueError, match="not the same grid"):
         coverage(np.zeros(fan_grid.shape), body, lateral, lateral_evidence(small, RADIUS_M))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_coverage_is_the_largest_of_its_terms_each_a_probability(fan_grid, seed):
+    belief = _random_beliefs(fan_grid, seed)
+    tables = coverage_tables(fan_grid, RADIUS_M)
+    for args in (tables, tables[:2], tables[:1]):
+        terms = coverage_terms(belief, *args)
+        stacked = np.stack([terms.own, terms.behind, terms.body, *terms.lateral])
+        assert np.all((stacked >= 0.0) & (stacked <= 1.0))
+        np.testing.assert_array_equal(stacked.max(axis=0), coverage(belief, *args))
+        np.testing.assert_array_equal(terms.own, belief)
+        np.testing.assert_array_equal(terms.behind[..., :-1], belief[..., 1:])
+    alone = coverage_terms(belief, tables[0])
+    assert not alone.lateral.any()                              # not counted: zero
+    sides = coverage_terms(belief, *tables[:2]).lateral
+    assert not sides[0][..., 0, :].any() and not sides[1][..., -1, :].any()   # none beyond
+    assert sides[0][..., 1:, :].any() and sides[1][..., :-1, :].any()        # the fan's edge
