@@ -815,22 +815,26 @@ def _direct_ell(x, rgath, direct_g, direct_const, direct_tap, s, n, q):
 
 
 @inline
-def _hide_indirect(x, rgath, direct_g, direct_const, direct_tap, gain, informative, log_q,
+def _hide_indirect(x, rgath, direct_g, direct_const, direct_tap, lam, gain, informative, log_q,
                    hidden):
     """Mark (``hidden`` 1) and take out of the search (``gain`` −1e300) the informative cells
     that the first growth may not choose: those not more likely present than absent given
     the ping alone (ω + Λ̃ ≤ 0), and those whose loudest beam alone does not argue for a point
     there (Λ over that beam's taps, given no other echo, ≤ 0: Σ_q e^{ℓ_q} ≤ Q); 0 elsewhere.
     ``direct_g``, ``direct_const``, ``direct_tap`` (S, N, Q, T), (S, N, Q), (S, N):
-    ``MeasurementModel.direct_tables``, the beam as its first tap."""
+    ``MeasurementModel.direct_tables``, the beam as its first tap.  With one beam, its taps
+    are all the cell's, and that Λ is the cell stage's ``lam`` (no other echo yet)."""
     n_sectors, n_rings, n_q = direct_const.shape
+    one_beam = direct_g.shape[3] == rgath.shape[1]
     for s in range(n_sectors):
         for n in range(n_rings):
             hidden[s, n] = 0.0
             if informative[n] < 0.5:
                 continue
             supported = False
-            if gain[s, n] > 0.0:
+            if gain[s, n] > 0.0 and one_beam:
+                supported = lam[s, n] > 0.0
+            elif gain[s, n] > 0.0:
                 top = -1e300
                 for q in range(n_q):
                     top = max(top, _direct_ell(x, rgath, direct_g, direct_const, direct_tap,
@@ -924,7 +928,7 @@ def _explain_jointly(peak, total, belief, x, rsnr, rgath, direct_g, direct_const
     # the faces first: each beam's own evidence explained before a cell that only other
     # beams' lobes argue for may take it up (docs/model.md §4.2, step 2, *the faces first*)
     hidden = cells[10]
-    _hide_indirect(x, rgath, direct_g, direct_const, direct_tap, gain, informative, log_q,
+    _hide_indirect(x, rgath, direct_g, direct_const, direct_tap, lam, gain, informative, log_q,
                    hidden)
     for s in range(n_sectors):
         for j in range(n_blocks):
