@@ -111,6 +111,11 @@ posterior odds, and each cell's LLR is conditional on the others (docs/model.md 
 three rings, with two echoes taken as at least as likely as the louder alone."""
 
 
+def _beam_taps(beam: np.ndarray, n_t: int) -> np.ndarray:
+    """(S, 1, T, N): the indices among the B·T taps of beam ``beam`` (S, N)'s T taps."""
+    return beam[:, None, None, :] * n_t + np.arange(n_t)[None, None, :, None]
+
+
 def guard_offsets(bearing_points: int, range_points: int) -> np.ndarray:
     """Where a guard's quadrature points lie across its span, as a share of it counted from
     the fan's edge outward: (P, U), P·U distinct bearings (a point of range point u at
@@ -409,8 +414,7 @@ class MeasurementModel:
         n_t = n_taps // n_beams
         per_beam = snr.reshape(n_sectors, n_q, n_beams, n_t, n_rings).sum(axis=(1, 3))
         loud = per_beam.argmax(axis=1)                                          # (S, N)
-        tap = loud[:, None, None, :] * n_t + np.arange(n_t)[None, None, :, None]  # (S, 1, T, N)
-        tap = np.broadcast_to(tap, (n_sectors, n_q, n_t, n_rings))
+        tap = np.broadcast_to(_beam_taps(loud, n_t), (n_sectors, n_q, n_t, n_rings))
         s_own = np.take_along_axis(snr, tap, axis=2)
         return s_own / (1.0 + s_own), -np.log1p(s_own).sum(axis=2), loud
 
@@ -420,8 +424,7 @@ class MeasurementModel:
         g, const, loud = self.direct_tables
         _, gather = self._joint_tables                                        # (Q, BT, N)
         n_t = g.shape[2]
-        tap = loud[:, None, None, :] * n_t + np.arange(n_t)[None, None, :, None]  # (S, 1, T, N)
-        index = np.take_along_axis(gather[None], tap, axis=2)                 # (S, Q, T, N)
+        index = np.take_along_axis(gather[None], _beam_taps(loud, n_t), axis=2)  # (S, Q, T, N)
         x = (intensity * self.inv_background).ravel()
         ell = const + np.einsum("sqtn,sqtn->sqn", g, x[index])
         return logsumexp(ell, axis=1) - self.log_q > 0.0
