@@ -1,7 +1,8 @@
 """The joint explanation of a ping (docs/model.md §4.2): properties, and the compiled kernel
 against its NumPy oracle.
 
-* the compiled LLR equals ``llr_reference`` on real pings and beliefs;
+* the compiled LLR equals ``llr_reference`` on real pings and beliefs, and the oracle's set
+  of obstacles (``explanation_set``) is the kernel's;
 * a ping of one point echo: the cell that made it keeps its whole evidence, as if alone;
 * one point echo in a side sector of ``three-fan``: the centre cells of its range get no
   positive evidence (the pairwise approximation floors their evidence at zero: it cannot
@@ -72,6 +73,33 @@ def test_the_kernel_matches_its_oracle(scenario):
             np.testing.assert_allclose(mm.llr_from_intensity(intensity, belief),
                                        mm.llr_reference(intensity, belief),
                                        rtol=1e-4, atol=1e-3)
+
+
+def test_the_oracles_set_is_the_kernels(scenario):
+    """``explanation_set`` (the NumPy oracle's S, which diagnostics read) holds the cells the
+    compiled kernel's final set holds, in the same order, on real pings; a lone point echo's
+    set holds its own cell, and the pairwise approximation has no set."""
+    mm = scenario.measurement
+    rng = np.random.default_rng(7)
+    layout, scratch = mm.layout()
+    llr = np.empty(scenario.grid.shape)
+    belief = scenario.grid.initial_belief()
+    sizes = []
+    for k in range(4):
+        pose = Pose(float(rng.uniform(0, 60)), float(rng.uniform(20, 80)),
+                    float(rng.uniform(-0.5, 0.5)))
+        intensity = scenario.simulator.ping(pose, scenario.obstacles(k), rng).intensity
+        scratch.jpick[:] = -2
+        llr_into(llr, intensity, belief, layout, scratch)
+        kernel = [(int(s), int(n)) for s, n in scratch.jpick.T if s >= 0]
+        assert mm.explanation_set(intensity, belief) == kernel
+        sizes.append(len(kernel))
+    assert max(sizes) > 0
+    background = 1.0 / mm.inv_background
+    intensity = background * (1.0 + 1e4 * point_echo(mm, 0, 80))
+    assert (0, 80) in mm.explanation_set(intensity)
+    with pytest.raises(ValueError, match="no set"):
+        pairwise(mm).explanation_set(intensity)
 
 
 @pytest.mark.parametrize("options", [dict(bearing_points=16),               # blocked layout

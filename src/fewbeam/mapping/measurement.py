@@ -380,7 +380,7 @@ class MeasurementModel:
     def llr_reference(self, intensity: np.ndarray, belief=None) -> np.ndarray:
         """Test oracle: :meth:`llr_from_intensity` in NumPy and float64."""
         if self.explanation == "joint":
-            llr = self._explain_jointly(intensity, self._belief(belief))
+            llr, _ = self._explain_jointly(intensity, self._belief(belief))
         else:
             llr = self._explain_away(self.own_evidence(intensity), self._belief(belief))
         np.minimum(llr, LLR_LIMIT, out=llr)
@@ -429,8 +429,20 @@ class MeasurementModel:
         ell = const + np.einsum("sqtn,sqtn->sqn", g, x[index])
         return logsumexp(ell, axis=1) - self.log_q > 0.0
 
-    def _explain_jointly(self, intensity: np.ndarray, belief: np.ndarray) -> np.ndarray:
-        """LLR of the grid's cells, the ping explained by a greedy set of obstacles (NumPy).
+    def explanation_set(self, intensity: np.ndarray, belief=None) -> list[tuple[int, int]]:
+        """The cells (sector, ring) of the set S that explains a ping (the joint explanation's
+        NumPy oracle), in the order they joined it; sectors ``n_mapped`` and ``n_mapped + 1``
+        are the starboard and the port guard.  For diagnostics: which hypothesis took an
+        echo."""
+        if self.explanation != "joint":
+            raise ValueError(f"explanation {self.explanation!r} chooses no set of obstacles; "
+                             "the joint explanation does")
+        return self._explain_jointly(intensity, self._belief(belief))[1]
+
+    def _explain_jointly(self, intensity: np.ndarray,
+                         belief: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int]]]:
+        """LLR of the grid's cells, the ping explained by a greedy set of obstacles (NumPy),
+        and the set's cells.
 
         The set S starts empty.  While some cell's posterior log-odds ω + Λ̃ is positive
         (Λ̃ given S: the echoes of S, each the mean of its quadrature points weighted by
@@ -528,7 +540,7 @@ class MeasurementModel:
             value = logsumexp(cell_ell(*c, extra)) - log_q
             np.add.at(extra, gather[:, :, c[1]], echo)
             llr[c] = np.logaddexp(self.log_face[c] + value, body[c])
-        return llr[:self.n_mapped]
+        return llr[:self.n_mapped], [(int(s), int(n)) for (s, n), _ in picks]
 
     def _explain_away(self, own: np.ndarray, belief: np.ndarray) -> np.ndarray:
         """LLR of the grid's cells from Λ̃ of all sectors and the predicted belief (NumPy).
