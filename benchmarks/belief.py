@@ -68,6 +68,15 @@
                   many, what they predict, how often they are occupied; then the body
                   term's, by depth d behind the nearest face ring, in that bin and at ≥ 0.1,
                   beside h[d] mid-band (docs/belief-log.md §10);
+``edge``          the obstacle-pings in a band (``--band LO HI``) that check (b) of ``fewbeam
+                  calibrate`` counts as missing: where their echo went, by what the ping's
+                  explanation S (``MeasurementModel.explanation_set``, replayed against the
+                  belief the ping was measured against) holds within NEIGHBOUR_RINGS rings of
+                  them (their own sector, the guard beyond its outer edge, another mapped
+                  sector, nothing); how many have a second obstacle in the fan within 4 m of
+                  their range; how far they lie from the fan's edge, their sector's and the
+                  outer guard's largest Λ̃ there, and their cells' predicted belief
+                  (docs/belief-log.md §11);
 ``collisions``    the density experiment's maps at ``--obstacles`` obstacles (the maps of
                   ``fewbeam reproduce --seed S``): each sonar's outcomes, and for the
                   collisions of ``--sonar`` the last ``--last`` pings before them, replayed
@@ -106,6 +115,7 @@ from fewbeam.mapping.coverage import (
     coverage_tables,
     coverage_terms,
 )
+from fewbeam.mapping.llr import NEIGHBOUR_RINGS
 from fewbeam.mapping.measurement import BEARING_POINTS, EXPLANATIONS, GUARD_SPAN_DEG, RANGE_POINTS
 from fewbeam.scenario import YAW_LEVELS
 from fewbeam.world import Obstacles, Pose
@@ -1012,6 +1022,87 @@ def terms(sonar: str, maps: int, seed: int, *, band: tuple[float, float],
             print(f"    d = {d:2d}: " + " | ".join(cells) + f" | {tables[0][d, s, mid]:.3f}")
 
 
+def _guards_beyond(n_mapped: int, sector: int) -> list[int]:
+    """The guard sectors (starboard n_mapped, port n_mapped + 1) beyond an edge sector's
+    outer edge: one for a side sector, both for a single sector, none for an inner one."""
+    return [n_mapped] * (sector == 0) + [n_mapped + 1] * (sector == n_mapped - 1)
+
+
+def _explained_by(model, picks, sector, ring) -> str:
+    """What of the set S lies within NEIGHBOUR_RINGS of ring ``ring``: its sector, the guard
+    beyond its outer edge, another guard, other mapped sectors, or nothing."""
+    n = model.n_mapped
+    beyond = _guards_beyond(n, sector)
+    found = []
+    for s, r in picks:
+        if abs(r - ring) > NEIGHBOUR_RINGS:
+            continue
+        found.append("its sector" if s == sector else "the guard beyond it" if s in beyond
+                     else "a guard" if s >= n else f"sector {s}")
+    return " + ".join(sorted(set(found))) or "nothing"
+
+
+def edge(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> None:
+    """Where the echo of each missing obstacle-ping went (check b of ``fewbeam calibrate``)."""
+    sc = cal.scenario_of(sonar)
+    grid, model = sc.grid, sc.measurement
+    tables = coverage_tables(grid, model.obstacle_radius_m)
+    edge_rad = grid.sector_edges_rad[[0, -1], [0, 1]]
+    counts = {s: {} for s in range(grid.n_sectors)}
+    seen = np.zeros(grid.n_sectors, dtype=int)
+    rows = []                       # (|bearing| to the fan's edge, its Λ̃, the guard's, prior)
+    second = 0
+    for sc_, obstacles, history, beliefs, rho, phi, gap in _episodes(sonar, maps, seed):
+        shown_p = coverage(beliefs, *tables)
+        prior = None
+        nearest = rho - obstacles.radius_m[None, :]
+        sector, ring = grid.locate(np.maximum(nearest, 0.0), phi)
+        for p in range(len(beliefs)):
+            for i in range(obstacles.count):
+                s, n = int(sector[p, i]), int(ring[p, i])
+                if s < 0 or nearest[p, i] <= 0.0 or not band[0] <= nearest[p, i] < band[1]:
+                    continue
+                seen[s] += 1
+                touches = gap[p, i] <= grid.cell_length_m
+                near = gap[p, i] <= cal.NEAR_M
+                if (shown_p[p][touches].max() >= cal.SHOWN_P
+                        or shown_p[p][near].max() >= cal.SHOWN_P):
+                    continue                                  # shown, or elsewhere only
+                if prior is None:
+                    prior = predicted_beliefs(sc_, sc_.policy("auto"), history)
+                intensity = history["ping"][p].intensity
+                picks = model.explanation_set(intensity, prior[p])
+                what = _explained_by(model, picks, s, n)
+                counts[s][what] = counts[s].get(what, 0) + 1
+                own = model.own_evidence(intensity)
+                m = model.n_mapped
+                guard = _guards_beyond(m, s) or [m, m + 1]
+                rings = slice(max(n - NEIGHBOUR_RINGS, 0), n + NEIGHBOUR_RINGS + 1)
+                to_edge = min(abs(phi[p, i] - edge_rad[0]), abs(edge_rad[1] - phi[p, i]))
+                rows.append((math.degrees(to_edge), own[s, rings].max(),
+                             own[guard, rings].max(), prior[p][touches].max()))
+                others = np.delete(np.arange(obstacles.count), i)
+                second += bool(np.any((np.abs(nearest[p, others] - nearest[p, i]) < 4.0)
+                                      & (sector[p, others] >= 0)))
+    print(f"{sonar}, {maps} maps, seed {seed}, {band[0]:g}–{band[1]:g} m: the missing "
+          f"obstacle-pings by what the ping's explanation S holds within {NEIGHBOUR_RINGS} rings "
+          f"of their nearest point's ring (replayed against the belief each was measured "
+          f"against)")
+    for s in range(grid.n_sectors):
+        total = sum(counts[s].values())
+        parts = "; ".join(f"{k} {v}" for k, v in sorted(counts[s].items(), key=lambda kv: -kv[1]))
+        print(f"  sector {s}: {total} missing of {seen[s]}" + (f": {parts}" if parts else ""))
+    if rows:
+        a = np.array(rows)
+        q = np.percentile(a, [25, 50, 75], axis=0)
+        print(f"  of all {len(rows)}: another obstacle within 4 m of their range in the fan "
+              f"{second}; quartiles: to the fan's edge {q[0, 0]:.1f} / {q[1, 0]:.1f} / "
+              f"{q[2, 0]:.1f}°, their sector's largest Λ̃ there {q[0, 1]:.0f} / {q[1, 1]:.0f} / "
+              f"{q[2, 1]:.0f}, the guard's beyond it (an inner sector's: either) {q[0, 2]:.0f} / "
+              f"{q[1, 2]:.0f} / {q[2, 2]:.0f} nats, their cells' predicted belief "
+              f"{q[0, 3]:.2f} / {q[1, 3]:.2f} / {q[2, 3]:.2f}")
+
+
 def collisions(sonar: str, maps: int, seed: int, *, obstacles: int, last: int) -> None:
     from fewbeam.campaign.experiments import load_experiment
     from fewbeam.campaign.runner import scenario_for, streams
@@ -1066,10 +1157,10 @@ def main() -> int:
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
                                          "localise", "retention", "oneping", "ghosts",
                                          "stale", "confident", "bearing", "terms",
-                                         "collisions"))
+                                         "edge", "collisions"))
     parser.add_argument("--sonar", default="three-fan",
-                        help="behind-faces, sectors, retention, ghosts, stale, bearing: a preset "
-                        "[three-fan]")
+                        help="behind-faces, sectors, retention, ghosts, stale, bearing, terms, "
+                        "edge: a preset [three-fan]")
     parser.add_argument("--maps", type=int, default=100, help="maps [100]")
     parser.add_argument("--seed", type=int, default=1000,
                         help="campaign seed [1000, the development seed]")
@@ -1083,7 +1174,7 @@ def main() -> int:
                         help="oneping: simulate each obstacle as one point at its nearest point")
     parser.add_argument("--band", type=float, nargs=2, default=(10.0, 20.0),
                         metavar=("LO", "HI"),
-                        help="ghosts, stale, confident, terms: range band, m [10 20]")
+                        help="ghosts, stale, confident, terms, edge: range band, m [10 20]")
     parser.add_argument("--cases", type=int, default=12,
                         help="ghosts: false cell-pings scored with discs [12]")
     parser.add_argument("--evidence", type=float, default=1.0,
@@ -1096,7 +1187,9 @@ def main() -> int:
     parser.add_argument("--last", type=int, default=8,
                         help="collisions: pings shown before each collision [8]")
     args = parser.parse_args()
-    if args.what == "terms":
+    if args.what == "edge":
+        edge(args.sonar, args.maps, args.seed, band=tuple(args.band))
+    elif args.what == "terms":
         terms(args.sonar, args.maps, args.seed, band=tuple(args.band))
     elif args.what == "collisions":
         collisions(args.sonar, args.maps, args.seed, obstacles=args.obstacles, last=args.last)
