@@ -1052,38 +1052,34 @@ def edge(sonar: str, maps: int, seed: int, *, band: tuple[float, float]) -> None
     seen = np.zeros(grid.n_sectors, dtype=int)
     rows = []                       # (|bearing| to the fan's edge, its Λ̃, the guard's, prior)
     second = 0
-    for sc_, obstacles, history, beliefs, rho, phi, gap in _episodes(sonar, maps, seed):
-        shown_p = coverage(beliefs, *tables)
+    for _, obstacles, history, beliefs, *_ in _episodes(sonar, maps, seed):
+        if not obstacles.count:
+            continue
+        poses = np.array(history["pose"], dtype=float).reshape(-1, 3)
+        o = cal.obstacle_pings(grid, obstacles, poses, coverage(beliefs, *tables))
         prior = None
-        nearest = rho - obstacles.radius_m[None, :]
-        sector, ring = grid.locate(np.maximum(nearest, 0.0), phi)
-        for p in range(len(beliefs)):
-            for i in range(obstacles.count):
-                s, n = int(sector[p, i]), int(ring[p, i])
-                if s < 0 or nearest[p, i] <= 0.0 or not band[0] <= nearest[p, i] < band[1]:
-                    continue
-                seen[s] += 1
-                touches = gap[p, i] <= grid.cell_length_m
-                near = gap[p, i] <= cal.NEAR_M
-                if (shown_p[p][touches].max() >= cal.SHOWN_P
-                        or shown_p[p][near].max() >= cal.SHOWN_P):
-                    continue                                  # shown, or elsewhere only
-                if prior is None:
-                    prior = predicted_beliefs(sc_, sc_.policy("auto"), history)
-                intensity = history["ping"][p].intensity
-                picks = model.explanation_set(intensity, prior[p])
-                what = _explained_by(model, picks, s, n)
-                counts[s][what] = counts[s].get(what, 0) + 1
-                own = model.own_evidence(intensity)
-                m = model.n_mapped
-                guard = _guards_beyond(m, s) or [m, m + 1]
-                rings = slice(max(n - NEIGHBOUR_RINGS, 0), n + NEIGHBOUR_RINGS + 1)
-                to_edge = min(abs(phi[p, i] - edge_rad[0]), abs(edge_rad[1] - phi[p, i]))
-                rows.append((math.degrees(to_edge), own[s, rings].max(),
-                             own[guard, rings].max(), prior[p][touches].max()))
-                others = np.delete(np.arange(obstacles.count), i)
-                second += bool(np.any((np.abs(nearest[p, others] - nearest[p, i]) < 4.0)
-                                      & (sector[p, others] >= 0)))
+        for p, i in zip(*np.nonzero(o.counted & (o.nearest_m >= band[0])
+                                    & (o.nearest_m < band[1])), strict=True):
+            s, n = int(o.sector[p, i]), int(o.ring[p, i])
+            seen[s] += 1
+            if o.category[p, i] != cal.MISSING:
+                continue
+            if prior is None:
+                prior = predicted_beliefs(sc, sc.policy("auto"), history)
+            intensity = history["ping"][p].intensity
+            what = _explained_by(model, model.explanation_set(intensity, prior[p]), s, n)
+            counts[s][what] = counts[s].get(what, 0) + 1
+            own = model.own_evidence(intensity)
+            m = model.n_mapped
+            guard = _guards_beyond(m, s) or [m, m + 1]
+            rings = slice(max(n - NEIGHBOUR_RINGS, 0), n + NEIGHBOUR_RINGS + 1)
+            phi = o.azimuth_rad[p, i]
+            to_edge = min(abs(phi - edge_rad[0]), abs(edge_rad[1] - phi))
+            rows.append((math.degrees(to_edge), own[s, rings].max(), own[guard, rings].max(),
+                         prior[p][o.touches[p, i]].max()))
+            others = np.delete(np.arange(obstacles.count), i)
+            second += bool(np.any((np.abs(o.nearest_m[p, others] - o.nearest_m[p, i]) < 4.0)
+                                  & (o.sector[p, others] >= 0)))
     print(f"{sonar}, {maps} maps, seed {seed}, {band[0]:g}–{band[1]:g} m: the missing "
           f"obstacle-pings by what the ping's explanation S holds within {NEIGHBOUR_RINGS} rings "
           f"of their nearest point's ring (replayed against the belief each was measured "

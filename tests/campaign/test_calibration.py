@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fewbeam.campaign import calibration as cal
 from fewbeam.campaign.calibration import (
     BINS_COLUMNS,
     CALIBRATION_COLUMNS,
@@ -19,6 +20,7 @@ from fewbeam.campaign.calibration import (
     Tally,
     cell_distance_m,
     n_bands,
+    obstacle_pings,
     probability_bin,
     run_maps,
     score_pings,
@@ -121,6 +123,25 @@ def _one_obstacle(grid, belief_at):
     tally = Tally.empty(grid)
     score_pings(tally, grid, obstacles, np.zeros((1, 3)), belief[None])
     return tally
+
+
+def test_each_obstacle_ping_is_categorised_where_its_nearest_point_lies():
+    """``obstacle_pings``, which ``score_pings`` counts and diagnostics read one by one: the
+    obstacle of ``_one_obstacle`` on three pings with the three beliefs of the test below."""
+    grid = Scenario.build(preset("three")).grid
+    obstacles = Obstacles(np.array([30.0]), np.array([0.0]), 2.0, -30.0)
+    beliefs = np.full((3,) + grid.shape, 1e-6)
+    for k, range_m in enumerate((28.1, 35.0, 45.0)):
+        beliefs[k, 1, int(range_m // grid.cell_length_m)] = 0.9
+    o = obstacle_pings(grid, obstacles, np.zeros((3, 3)), beliefs)
+    assert o.category[:, 0].tolist() == [cal.SHOWN, cal.ELSEWHERE, cal.MISSING]
+    assert o.counted.all() and (o.sector == 1).all()
+    assert (o.ring == int(28.0 // grid.cell_length_m)).all()
+    np.testing.assert_allclose(o.nearest_m, 28.0)
+    np.testing.assert_allclose(o.azimuth_rad, 0.0)
+    assert o.touches.shape == (3, 1) + grid.shape
+    assert not o.touches[..., 0, :].any()              # the side sectors: beyond the grown disc
+    assert o.touches[0, 0, 1, o.ring[0, 0]]
 
 
 def test_an_obstacle_is_shown_elsewhere_only_or_missing():

@@ -39,6 +39,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 
@@ -220,6 +221,40 @@ class Tally:
             self.outcomes[k] = self.outcomes.get(k, 0) + v
 
 
+class ObstaclePings(NamedTuple):
+    """Every (ping, obstacle) of some pings, as ``score_pings`` counts them
+    (:func:`obstacle_pings`); arrays (n_pings, n_obstacles) unless said."""
+
+    category: np.ndarray        # SHOWN, ELSEWHERE or MISSING
+    counted: np.ndarray         # its nearest point lies in a cell (it is an obstacle-ping)
+    sector: np.ndarray          # the cell of its nearest point (−1: none)
+    ring: np.ndarray
+    nearest_m: np.ndarray       # the nearest point's range, m
+    azimuth_rad: np.ndarray     # its centre's (and nearest point's) azimuth, vehicle frame
+    touches: np.ndarray         # (n_pings, n_obstacles, n_sectors, n_rings): the cells its
+    #                             disc grown by one ring length meets
+
+
+def obstacle_pings(grid, obstacles, poses: np.ndarray, beliefs: np.ndarray) -> ObstaclePings:
+    """Each obstacle at each of some pings, against the beliefs (n, n_sectors, n_rings) at the
+    true poses (n, 3): *shown* (a cell its grown disc meets is ≥ ``SHOWN_P``), *elsewhere
+    only* (not shown, but a cell within ``NEAR_M`` of its disc is) or *missing*, and where
+    its nearest point lies (``obstacles`` must hold at least one)."""
+    rho, phi = obstacle_bearings(obstacles, poses)
+    dist = cell_distance_m(rho, phi, grid.ring_edges_m, grid.sector_edges_rad)
+    grown = np.asarray(obstacles.radius_m) + grid.cell_length_m
+    near = np.asarray(obstacles.radius_m) + NEAR_M
+    touches = dist <= grown[None, :, None, None]
+    b = beliefs[:, None]
+    shown = np.where(touches, b, -1.0).max(axis=(2, 3)) >= SHOWN_P
+    nearby = np.where(dist <= near[None, :, None, None], b, -1.0).max(axis=(2, 3))
+    category = np.where(shown, SHOWN, np.where(nearby >= SHOWN_P, ELSEWHERE, MISSING))
+    nearest_m = rho - obstacles.radius_m[None, :]
+    sector, ring = grid.locate(np.maximum(nearest_m, 0.0), phi)
+    counted = (sector >= 0) & (nearest_m > 0.0)
+    return ObstaclePings(category, counted, sector, ring, nearest_m, phi, touches)
+
+
 def score_pings(tally: Tally, grid, obstacles, poses: np.ndarray, beliefs: np.ndarray) -> None:
     """Add pings to ``tally``: the beliefs (n, n_sectors, n_rings) at the true poses (n, 3)
     (x, y, heading; world frame, m and rad), against the true ``obstacles``."""
@@ -228,27 +263,16 @@ def score_pings(tally: Tally, grid, obstacles, poses: np.ndarray, beliefs: np.nd
     ring_band = np.minimum((grid.ring_centres_m // BAND_M).astype(np.intp), bands - 1)
     cell_key = ((np.arange(n_s)[:, None] * bands + ring_band[None, :]) * N_BINS)
     size = n_s * bands * N_BINS
-    grown = np.asarray(obstacles.radius_m) + grid.cell_length_m
-    near = np.asarray(obstacles.radius_m) + NEAR_M
     for start in range(0, len(poses), PING_CHUNK):
         pose = poses[start:start + PING_CHUNK]
         belief = beliefs[start:start + PING_CHUNK]
         n = len(pose)
         if obstacles.count:
-            rho, phi = obstacle_bearings(obstacles, pose)
-            dist = cell_distance_m(rho, phi, grid.ring_edges_m, grid.sector_edges_rad)
-            touches = dist <= grown[None, :, None, None]
-            occupied = touches.any(axis=1)
-            b = belief[:, None]
-            shown = np.where(touches, b, -1.0).max(axis=(2, 3)) >= SHOWN_P
-            nearby = np.where(dist <= near[None, :, None, None], b, -1.0).max(axis=(2, 3))
-            category = np.where(shown, SHOWN, np.where(nearby >= SHOWN_P, ELSEWHERE, MISSING))
-            nearest_m = rho - obstacles.radius_m[None, :]
-            sector, ring = grid.locate(np.maximum(nearest_m, 0.0), phi)
-            counted = (sector >= 0) & (nearest_m > 0.0)
-            band = (np.maximum(nearest_m, 0.0) // BAND_M).astype(np.intp)
-            key = (sector * bands + np.minimum(band, bands - 1)) * 3 + category
-            tally.obstacles += np.bincount(key[counted], minlength=n_s * bands * 3).reshape(
+            o = obstacle_pings(grid, obstacles, pose, belief)
+            occupied = o.touches.any(axis=1)
+            band = (np.maximum(o.nearest_m, 0.0) // BAND_M).astype(np.intp)
+            key = (o.sector * bands + np.minimum(band, bands - 1)) * 3 + o.category
+            tally.obstacles += np.bincount(key[o.counted], minlength=n_s * bands * 3).reshape(
                 tally.obstacles.shape)
         else:
             occupied = np.zeros((n,) + grid.shape, dtype=bool)
@@ -704,4 +728,5 @@ def summary_markdown(result: Calibration) -> str:
 
 __all__ = ["BAND_M", "CALIBRATION_COLUMNS", "OBSTACLES_COLUMNS", "PROBABILITY_EDGES",
            "Calibration", "CheckRow", "Tally", "calibrate", "cell_distance_m",
-           "check_calibration", "check_table", "probability_bin", "run_maps", "score_pings"]
+           "check_calibration", "check_table", "obstacle_pings", "probability_bin", "run_maps",
+           "score_pings"]
