@@ -17,11 +17,15 @@ from fewbeam.campaign.calibration import (
     OBSTACLES_COLUMNS,
     PROBABILITY_EDGES,
     STREAMS_EXPERIMENT,
+    CheckRow,
     Tally,
     cell_distance_m,
+    check_table,
     n_bands,
     obstacle_pings,
+    pool_checks,
     probability_bin,
+    read_checks,
     run_maps,
     score_pings,
 )
@@ -221,6 +225,33 @@ def test_calibrate_end_to_end(tmp_path, capsys):
     summary = (out / "summary.md").read_text()
     assert "Brier" in summary and "Acceptance checks" in summary
     assert (out / "reliability.png").stat().st_size > 10_000
+    # the checks read back from the files are the ones printed, row for row
+    table = check_table(read_checks(out), markdown=False)
+    assert len(table) == 1 + grid.n_sectors * 4
+    assert all(line in printed for line in table[1:])
+
+
+def _row(sector, missing, obstacle_pings, *, confident=(0, 0), gap=(0.05, 3)):
+    return CheckRow("three", sector, 40.0, 50.0, confident[0], confident[1], obstacle_pings,
+                    missing, gap[0], gap[1])
+
+
+def test_pooled_checks_sum_the_runs_and_give_their_spread():
+    runs = [[_row(0, 10, 1000, confident=(100, 95)), _row(1, 0, 0)],
+            [_row(0, 30, 1000, confident=(100, 85), gap=(0.2, 4)), _row(1, 1, 10)],
+            [_row(0, 20, 500, gap=(float("nan"), -1))]]
+    pooled = {p.sector: p for p in pool_checks(runs)}
+    a = pooled[0]
+    assert (a.runs, a.passing, a.missing, a.obstacle_pings, a.missing_over) == (3, 1, 60, 2500, 2)
+    assert a.missing_mean == pytest.approx((0.01 + 0.03 + 0.04) / 3)
+    assert a.missing_sd == pytest.approx(np.std([0.01, 0.03, 0.04], ddof=1))
+    assert a.missing_max == pytest.approx(0.04)
+    assert a.lowest_confident == pytest.approx(0.85)
+    assert a.largest_gap == pytest.approx(0.2)           # the run with no bin that full left out
+    b = pooled[1]                                         # one run with no obstacle-ping
+    assert (b.runs, b.passing, b.missing, b.obstacle_pings, b.missing_over) == (2, 1, 1, 10, 1)
+    assert b.missing_mean == pytest.approx(0.1) and math.isnan(b.missing_sd)
+    assert math.isnan(b.lowest_confident)
 
 
 @pytest.mark.parametrize(("argv", "message"), [

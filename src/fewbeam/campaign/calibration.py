@@ -31,6 +31,7 @@ grid), so the scoring does not change when the measurement model does.
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 import sys
@@ -582,6 +583,90 @@ def check_table(rows: list[CheckRow], *, markdown: bool) -> list[str]:
             for row in (head, *body)]
 
 
+def read_checks(out: str | Path) -> list[CheckRow]:
+    """Issue 13's acceptance checks of a finished ``fewbeam calibrate`` run, read back from its
+    ``bins.csv`` and ``obstacles.csv`` in ``out``: the rows it printed, in the same order
+    (sonar, sector, band), with the same values."""
+    out = Path(out)
+    with open(out / BINS_CSV, newline="") as f:
+        bins = list(csv.DictReader(f))
+    with open(out / OBSTACLES_CSV, newline="") as f:
+        obstacles = {_row_key(r): r for r in csv.DictReader(f)}
+    lo_m, hi_m = CHECK_BANDS_M
+    grouped: dict[tuple, list[dict]] = {}
+    for r in bins:
+        if float(r["range_lo_m"]) >= lo_m and float(r["range_hi_m"]) <= hi_m:
+            grouped.setdefault(_row_key(r), []).append(r)
+    rows = []
+    for key, group in grouped.items():
+        if len(group) != N_BINS:
+            raise ValueError(f"{out / BINS_CSV}: {len(group)} bins for {key}, not {N_BINS}")
+        if key not in obstacles:
+            raise ValueError(f"{out / OBSTACLES_CSV}: no row for {key}")
+        n = np.array([int(r["cell_pings"]) for r in group])
+        occ = np.array([int(r["occupied"]) for r in group])
+        p_sum = np.array([float(r["p_sum"]) for r in group])
+        confident = np.array([float(r["p_lo"]) >= CONFIDENT_P for r in group])
+        full = n >= MIN_BIN_CELL_PINGS
+        gap = np.abs(occ - p_sum) / np.maximum(n, 1)
+        worst = int(np.argmax(np.where(full, gap, -1.0))) if full.any() else -1
+        obs = obstacles[key]
+        rows.append(CheckRow(key[0], key[1], key[2], key[3], int(n[confident].sum()),
+                             int(occ[confident].sum()), int(obs["obstacle_pings"]),
+                             int(obs["missing"]),
+                             float(gap[worst]) if worst >= 0 else math.nan, worst))
+    return rows
+
+
+def _row_key(row: dict) -> tuple[str, int, float, float]:
+    return row["sonar"], int(row["sector"]), float(row["range_lo_m"]), float(row["range_hi_m"])
+
+
+class PooledCheck(NamedTuple):
+    """One (sonar, sector, band)'s acceptance checks over several runs (:func:`pool_checks`)."""
+
+    sonar: str
+    sector: int
+    range_lo_m: float
+    range_hi_m: float
+    runs: int                   # runs that hold this row
+    passing: int                # runs where all three checks pass
+    lowest_confident: float     # (a): the lowest share occupied at p ≥ CONFIDENT_P (NaN: none)
+    missing: int                # (b), pooled: the missing obstacle-pings of every run
+    obstacle_pings: int
+    missing_mean: float         # (b), per run: the mean, standard deviation and largest share
+    missing_sd: float           # missing (runs with no obstacle-ping left out; sd NaN
+    missing_max: float          # below two runs)
+    missing_over: int           # runs over TARGET_MISSING
+    largest_gap: float          # (c): the largest worst-bin gap (NaN: no bin that full)
+
+
+def pool_checks(runs: list[list[CheckRow]]) -> list[PooledCheck]:
+    """The checks of several runs of ``fewbeam calibrate`` (seeds), row by row: how many runs
+    pass, (b) pooled and its spread from run to run, the extremes of (a) and (c).  One run's
+    share missing varies from seed to seed (a map's obstacle-pings are correlated), so the
+    pooled share is the belief's expected rate and the spread what one run of its maps may
+    show."""
+    by_key: dict[tuple, list[CheckRow]] = {}
+    for rows in runs:
+        for r in rows:
+            by_key.setdefault((r.sonar, r.sector, r.range_lo_m, r.range_hi_m), []).append(r)
+    pooled = []
+    for key, rows in by_key.items():
+        share = np.array([r.missing / r.obstacle_pings for r in rows if r.obstacle_pings])
+        confident = [r.confident_occupied / r.confident for r in rows if r.confident]
+        gaps = [r.worst_gap for r in rows if r.worst_bin >= 0]
+        pooled.append(PooledCheck(
+            *key, len(rows), sum(r.ok for r in rows),
+            min(confident) if confident else math.nan,
+            sum(r.missing for r in rows), sum(r.obstacle_pings for r in rows),
+            float(share.mean()) if share.size else math.nan,
+            float(share.std(ddof=1)) if share.size > 1 else math.nan,
+            float(share.max()) if share.size else math.nan,
+            sum(not r.missing_ok for r in rows), max(gaps) if gaps else math.nan))
+    return pooled
+
+
 # --------------------------------------------------------------------------- files
 
 
@@ -727,6 +812,6 @@ def summary_markdown(result: Calibration) -> str:
 
 
 __all__ = ["BAND_M", "CALIBRATION_COLUMNS", "OBSTACLES_COLUMNS", "PROBABILITY_EDGES",
-           "Calibration", "CheckRow", "Tally", "calibrate", "cell_distance_m",
-           "check_calibration", "check_table", "obstacle_pings", "probability_bin", "run_maps",
-           "score_pings"]
+           "Calibration", "CheckRow", "PooledCheck", "Tally", "calibrate", "cell_distance_m",
+           "check_calibration", "check_table", "obstacle_pings", "pool_checks",
+           "probability_bin", "read_checks", "run_maps", "score_pings"]
