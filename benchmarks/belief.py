@@ -77,6 +77,11 @@
                   their range; how far they lie from the fan's edge, their sector's and the
                   outer guard's largest Λ̃ there, and their cells' predicted belief
                   (docs/belief-log.md §11);
+``pool``          the acceptance checks of several finished ``fewbeam calibrate`` runs
+                  (``--runs DIR …``, one per seed; :func:`fewbeam.campaign.calibration.
+                  pool_checks`): per row, how many runs pass, check (b) pooled and its
+                  spread from run to run, the lowest (a) and the largest (c)
+                  (docs/belief-log.md §12);
 ``collisions``    the density experiment's maps at ``--obstacles`` obstacles (the maps of
                   ``fewbeam reproduce --seed S``): each sonar's outcomes, and for the
                   collisions of ``--sonar`` the last ``--last`` pings before them, replayed
@@ -1148,12 +1153,29 @@ def collisions(sonar: str, maps: int, seed: int, *, obstacles: int, last: int) -
             print(f"  ping {k:3d} {names[a]:9s} P(C|a) {p}  loss {loss} | {', '.join(near)}")
 
 
+def pool(runs) -> None:
+    """The checks of several calibrate runs, row by row (``pool``)."""
+    checks = [cal.read_checks(run) for run in runs]
+    whole = sum(all(r.ok for r in rows) for rows in checks)
+    print(f"{len(checks)} runs; all rows pass on {whole}")
+    print(f"{'sonar':<10} {'sector':>6} {'band (m)':>9} {'pass':>7}  {'(a) lowest':>10}  "
+          f"{'(b) pooled':>20}  {'per run: mean ± sd, max, over':>30}  {'(c) largest':>11}")
+    for p in cal.pool_checks(checks):
+        share = 100 * p.missing / max(p.obstacle_pings, 1)
+        pooled = f"{share:.2f} % ({p.missing}/{p.obstacle_pings})"
+        spread = (f"{100 * p.missing_mean:.2f} ± {100 * p.missing_sd:.2f} %, "
+                  f"{100 * p.missing_max:.2f} %, {p.missing_over}")
+        print(f"{p.sonar:<10} {p.sector:>6} {p.range_lo_m:>4g}–{p.range_hi_m:<4g} "
+              f"{p.passing:>3}/{p.runs:<3}  {100 * p.lowest_confident:>8.1f} %  {pooled:>20}  "
+              f"{spread:>30}  {p.largest_gap:>11.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("behind-faces", "vanishing", "sectors", "joint",
                                          "localise", "retention", "oneping", "ghosts",
                                          "stale", "confident", "bearing", "terms",
-                                         "edge", "collisions"))
+                                         "edge", "collisions", "pool"))
     parser.add_argument("--sonar", default="three-fan",
                         help="behind-faces, sectors, retention, ghosts, stale, bearing, terms, "
                         "edge: a preset [three-fan]")
@@ -1182,8 +1204,14 @@ def main() -> int:
                         help="collisions: the density setting [10]")
     parser.add_argument("--last", type=int, default=8,
                         help="collisions: pings shown before each collision [8]")
+    parser.add_argument("--runs", nargs="+", default=(), metavar="DIR",
+                        help="pool: output directories of fewbeam calibrate, one per seed")
     args = parser.parse_args()
-    if args.what == "edge":
+    if args.what == "pool":
+        if not args.runs:
+            parser.error("pool needs --runs DIR [DIR ...]")
+        pool(args.runs)
+    elif args.what == "edge":
         edge(args.sonar, args.maps, args.seed, band=tuple(args.band))
     elif args.what == "terms":
         terms(args.sonar, args.maps, args.seed, band=tuple(args.band))
