@@ -529,22 +529,27 @@ class CheckRow:
 
 
 def check_rows(name: str, grid, tally: Tally) -> list[CheckRow]:
-    confident_bins = PROBABILITY_EDGES[:-1] >= CONFIDENT_P
     rows = []
     for sector in range(grid.n_sectors):
         for band in _in_checked_bands(grid):
-            n = tally.cell_pings[sector, band]
-            occ = tally.occupied[sector, band]
-            full = n >= MIN_BIN_CELL_PINGS
-            gap = np.abs(occ - tally.p_sum[sector, band]) / np.maximum(n, 1)
-            worst = int(np.argmax(np.where(full, gap, -1.0))) if full.any() else -1
-            lo, hi = band_edges_m(grid, band)
-            obs = tally.obstacles[sector, band]
-            rows.append(CheckRow(name, sector, lo, hi, int(n[confident_bins].sum()),
-                                 int(occ[confident_bins].sum()), int(obs.sum()),
-                                 int(obs[MISSING]), float(gap[worst]) if worst >= 0 else math.nan,
-                                 worst))
+            ix = sector, band
+            rows.append(_check_row(name, sector, *band_edges_m(grid, band),
+                                   tally.cell_pings[ix], tally.occupied[ix], tally.p_sum[ix],
+                                   tally.obstacles[ix]))
     return rows
+
+
+def _check_row(name, sector, lo_m, hi_m, n, occupied, p_sum, obstacles) -> CheckRow:
+    """One row's checks from its bins' cell-pings, occupied cell-pings and sums of p (N_BINS
+    each) and its obstacle-pings shown, elsewhere only and missing."""
+    confident = PROBABILITY_EDGES[:-1] >= CONFIDENT_P
+    full = n >= MIN_BIN_CELL_PINGS
+    gap = np.abs(occupied - p_sum) / np.maximum(n, 1)
+    worst = int(np.argmax(np.where(full, gap, -1.0))) if full.any() else -1
+    return CheckRow(name, sector, lo_m, hi_m, int(n[confident].sum()),
+                    int(occupied[confident].sum()), int(obstacles.sum()),
+                    int(obstacles[MISSING]), float(gap[worst]) if worst >= 0 else math.nan,
+                    worst)
 
 
 def _percent(k: int, n: int) -> str:
@@ -603,18 +608,14 @@ def read_checks(out: str | Path) -> list[CheckRow]:
             raise ValueError(f"{out / BINS_CSV}: {len(group)} bins for {key}, not {N_BINS}")
         if key not in obstacles:
             raise ValueError(f"{out / OBSTACLES_CSV}: no row for {key}")
-        n = np.array([int(r["cell_pings"]) for r in group])
-        occ = np.array([int(r["occupied"]) for r in group])
+        if [float(r["p_lo"]) for r in group] != PROBABILITY_EDGES[:-1].tolist():
+            raise ValueError(f"{out / BINS_CSV}: the bins of {key} are not {_bin_label(0)} "
+                             f"… {_bin_label(N_BINS - 1)} in order")
+        counts = [np.array([int(r[c]) for r in group]) for c in ("cell_pings", "occupied")]
         p_sum = np.array([float(r["p_sum"]) for r in group])
-        confident = np.array([float(r["p_lo"]) >= CONFIDENT_P for r in group])
-        full = n >= MIN_BIN_CELL_PINGS
-        gap = np.abs(occ - p_sum) / np.maximum(n, 1)
-        worst = int(np.argmax(np.where(full, gap, -1.0))) if full.any() else -1
         obs = obstacles[key]
-        rows.append(CheckRow(key[0], key[1], key[2], key[3], int(n[confident].sum()),
-                             int(occ[confident].sum()), int(obs["obstacle_pings"]),
-                             int(obs["missing"]),
-                             float(gap[worst]) if worst >= 0 else math.nan, worst))
+        categories = np.array([int(obs[c]) for c in ("shown", "elsewhere_only", "missing")])
+        rows.append(_check_row(*key, *counts, p_sum, categories))
     return rows
 
 
