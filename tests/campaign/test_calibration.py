@@ -19,6 +19,7 @@ from fewbeam.campaign.calibration import (
     STREAMS_EXPERIMENT,
     CheckRow,
     Tally,
+    calibrate,
     cell_distance_m,
     check_table,
     n_bands,
@@ -229,6 +230,19 @@ def test_calibrate_end_to_end(tmp_path, capsys):
     table = check_table(read_checks(out), markdown=False)
     assert len(table) == 1 + grid.n_sectors * 4
     assert all(line in printed for line in table[1:])
+
+
+def test_the_checks_read_back_from_the_files_are_the_runs(tmp_path):
+    result = calibrate(["three"], tmp_path, maps=3, seed=0, progress=False)
+    rows = result.checks()
+    assert sum(r.obstacle_pings > 0 for r in rows) >= 6        # every count is exercised
+    assert sum(r.missing > 0 for r in rows) + sum(r.confident > 0 for r in rows) > 0
+    assert read_checks(tmp_path) == rows
+    lines = (tmp_path / "bins.csv").read_text().splitlines()
+    del lines[next(k for k, line in enumerate(lines) if line.split(",")[2] == "10")]
+    (tmp_path / "bins.csv").write_text("\n".join(lines) + "\n")     # a checked bin lost
+    with pytest.raises(ValueError, match="bins for"):
+        read_checks(tmp_path)
 
 
 def _row(sector, missing, obstacle_pings, *, confident=(0, 0), gap=(0.05, 3)):

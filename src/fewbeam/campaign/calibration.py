@@ -591,7 +591,10 @@ def check_table(rows: list[CheckRow], *, markdown: bool) -> list[str]:
 def read_checks(out: str | Path) -> list[CheckRow]:
     """Issue 13's acceptance checks of a finished ``fewbeam calibrate`` run, read back from its
     ``bins.csv`` and ``obstacles.csv`` in ``out``: the rows it printed, in the same order
-    (sonar, sector, band), with the same values."""
+    (sonar, sector, band), with the same values.  The bands checked are those whose range
+    in the files lies inside :data:`CHECK_BANDS_M` (the files give a band's upper edge to 6
+    significant digits: a sonar whose maximum range is not would be read to that
+    precision)."""
     out = Path(out)
     with open(out / BINS_CSV, newline="") as f:
         bins = list(csv.DictReader(f))
@@ -614,7 +617,7 @@ def read_checks(out: str | Path) -> list[CheckRow]:
         counts = [np.array([int(r[c]) for r in group]) for c in ("cell_pings", "occupied")]
         p_sum = np.array([float(r["p_sum"]) for r in group])
         obs = obstacles[key]
-        categories = np.array([int(obs[c]) for c in ("shown", "elsewhere_only", "missing")])
+        categories = np.array([int(obs[c]) for c in OBSTACLES_COLUMNS[-3:]])  # SHOWN …
         rows.append(_check_row(*key, *counts, p_sum, categories))
     return rows
 
