@@ -1158,20 +1158,8 @@ def pool(runs) -> None:
     checks = [cal.read_checks(run) for run in runs]
     whole = sum(all(r.ok for r in rows) for rows in checks)
     print(f"{len(checks)} runs; all rows pass on {whole}")
-    print(f"{'sonar':<10} {'sector':>6} {'band (m)':>9} {'pass':>7}  {'(a) lowest':>10}  "
-          f"{'(b) pooled':>20}  {'per run: mean ± sd, max, over':>30}  {'(c) largest':>11}")
-    def percent(x, digits=2):
-        return "–" if math.isnan(x) else f"{100 * x:.{digits}f} %"
-
-    for p in cal.pool_checks(checks):
-        share = p.missing / p.obstacle_pings if p.obstacle_pings else math.nan
-        pooled = f"{percent(share)} ({p.missing}/{p.obstacle_pings})"
-        spread = (f"{percent(p.missing_mean)} ± {percent(p.missing_sd)}, "
-                  f"{percent(p.missing_max)}, {p.missing_over}")
-        gap = "–" if math.isnan(p.largest_gap) else f"{p.largest_gap:.3f}"
-        print(f"{p.sonar:<10} {p.sector:>6} {p.range_lo_m:>4g}–{p.range_hi_m:<4g} "
-              f"{p.passing:>3}/{p.runs:<3}  {percent(p.lowest_confident, 1):>10}  {pooled:>20}  "
-              f"{spread:>30}  {gap:>11}")
+    for line in cal.pooled_table(cal.pool_checks(checks), markdown=False):
+        print(line)
 
 
 def main() -> int:

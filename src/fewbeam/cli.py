@@ -10,8 +10,9 @@ Subcommands::
     fewbeam run CONFIG.toml --out DIR       a user's experiment
     fewbeam report DIR                      DIR/report.md from the database
     fewbeam export DIR [--output FILE|-]    the episode table as CSV
-    fewbeam calibrate [--sonar S …] [--maps N] [--seed S] [--workers K] [--out DIR]
-                                            the belief scored against the true sea
+    fewbeam calibrate [--sonar S …] [--maps N] [--seed S | --seeds LIST] [--workers K] [--out DIR]
+                                            the belief scored against the true sea, on one
+                                            seed or pooled over several
     fewbeam design SPEC.toml --out DIR [--workers K] [--scheduler ADDRESS] [--seed S]
                                             which few beams: a search over layouts, the front
                                             on fresh maps
@@ -271,18 +272,42 @@ def cmd_report(args) -> int:
 
 def cmd_calibrate(args) -> int:
     """Score every sonar's belief against the true sea on paired maps; files and a table."""
-    from .campaign.calibration import calibrate, check_calibration, check_table
+    from .campaign.calibration import (
+        calibrate,
+        calibrate_seeds,
+        check_calibration,
+        check_table,
+        pooled_table,
+    )
 
     sonars = args.sonar or list(PRESETS)
-    check_calibration(sonars, args.out, maps=args.maps, seed=args.seed, workers=args.workers)
-    result = calibrate(sonars, args.out, maps=args.maps, seed=args.seed, workers=args.workers)
-    rows = result.checks()
-    print(f"calibrated {len(result.tallies)} sonar(s) on {args.maps} maps in "
-          f"{result.elapsed_s:.1f} s; acceptance checks (issue 13), 10–50 m:")
-    for line in check_table(rows, markdown=False):
+    if args.seeds is None:
+        check_calibration(sonars, args.out, maps=args.maps, seed=args.seed,
+                          workers=args.workers)
+        result = calibrate(sonars, args.out, maps=args.maps, seed=args.seed,
+                           workers=args.workers)
+        rows = result.checks()
+        print(f"calibrated {len(result.tallies)} sonar(s) on {args.maps} maps in "
+              f"{result.elapsed_s:.1f} s; acceptance checks (issue 13), 10–50 m:")
+        for line in check_table(rows, markdown=False):
+            print("  " + line)
+        print(f"{sum(r.ok for r in rows)} of {len(rows)} rows pass; wrote "
+              + ", ".join(str(f) for f in result.files))
+        return 0
+
+    def one_seed(result) -> None:
+        rows = result.checks()
+        print(f"seed {result.seed}: {sum(r.ok for r in rows)} of {len(rows)} rows pass "
+              f"({result.elapsed_s:.1f} s)", flush=True)
+
+    runs, pooled, file = calibrate_seeds(sonars, args.out, seeds=args.seeds, maps=args.maps,
+                                         workers=args.workers, on_seed=one_seed)
+    whole = sum(all(r.ok for r in run.checks()) for run in runs)
+    print(f"acceptance checks (issue 13), 10–50 m, pooled over {len(runs)} seeds of "
+          f"{args.maps} maps; all rows pass on {whole} of them:")
+    for line in pooled_table(pooled, markdown=False):
         print("  " + line)
-    print(f"{sum(r.ok for r in rows)} of {len(rows)} rows pass; wrote "
-          + ", ".join(str(f) for f in result.files))
+    print(f"wrote {file} and a directory seed-S per seed")
     return 0
 
 
@@ -356,6 +381,27 @@ def _whole(minimum: int):
         return value
 
     return parse
+
+
+def _seed_list(text: str) -> list[int]:
+    """An argparse type: seeds as ranges and commas, "14-53" or "0-4,13", each once."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        first, dash, last = part.strip().partition("-")
+        try:
+            lo = int(first)
+            hi = int(last) if dash else lo
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{part.strip()!r} is not a seed or a range of seeds such as 14-53") from None
+        if lo < 0 or hi < lo:
+            raise argparse.ArgumentTypeError(
+                f"{part.strip()!r}: seeds are whole numbers ≥ 0, a range low-high")
+        seeds += range(lo, hi + 1)
+    repeated = sorted({v for v in seeds if seeds.count(v) > 1})
+    if repeated:
+        raise argparse.ArgumentTypeError(f"seed {repeated[0]} is given twice")
+    return seeds
 
 
 def _number(low: float, high: float, unit: str, *, low_open: bool = False):
@@ -465,8 +511,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"preset names ({presets}) or sonar TOML files [every preset]")
     p.add_argument("--maps", type=_whole(1), default=200, metavar="N",
                    help="paired maps per sonar, ≥ 1 [200]")
-    p.add_argument("--seed", type=_whole(0), default=0,
-                   help="campaign seed: the maps of fewbeam reproduce --seed S, ≥ 0 [0]")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--seed", type=_whole(0), default=0,
+                       help="campaign seed: the maps of fewbeam reproduce --seed S, ≥ 0 [0]")
+    which.add_argument("--seeds", type=_seed_list, metavar="LIST",
+                       help="several campaign seeds, as ranges and commas (14-53, or 0-4,13): "
+                            "one run per seed in DIR/seed-S, then the checks pooled over "
+                            "them in DIR/pooled.md")
     p.add_argument("--workers", type=_whole(1), default=1, metavar="K",
                    help="local worker processes [1]")
     p.add_argument("--out", default="fewbeam-calibration", metavar="DIR",

@@ -20,11 +20,13 @@ from fewbeam.campaign.calibration import (
     CheckRow,
     Tally,
     calibrate,
+    calibrate_seeds,
     cell_distance_m,
     check_table,
     n_bands,
     obstacle_pings,
     pool_checks,
+    pooled_table,
     probability_bin,
     read_checks,
     run_maps,
@@ -266,6 +268,66 @@ def test_pooled_checks_sum_the_runs_and_give_their_spread():
     assert (b.runs, b.passing, b.missing, b.obstacle_pings, b.missing_over) == (2, 1, 1, 10, 1)
     assert b.missing_mean == pytest.approx(0.1) and math.isnan(b.missing_sd)
     assert math.isnan(b.lowest_confident)
+
+
+def test_calibrating_several_seeds_pools_the_runs_of_each(tmp_path, capsys):
+    out = tmp_path / "seeds"
+    assert main(["calibrate", "--sonar", "single", "--maps", "1", "--seeds", "3-4,7",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["pooled.md", "seed-3", "seed-4", "seed-7"]
+    runs = [read_checks(out / f"seed-{s}") for s in (3, 4, 7)]
+    alone = calibrate(["single"], tmp_path / "alone", maps=1, seed=4, progress=False)
+    assert runs[1] == alone.checks()                # each seed's run is that seed's own run
+    assert (out / "seed-4" / "bins.csv").read_bytes() == (
+        tmp_path / "alone" / "bins.csv").read_bytes()
+    assert runs[0] != runs[1]                       # and the seeds' maps differ
+    pooled_rows = pool_checks(runs)
+    assert [p.runs for p in pooled_rows] == [3] * 4
+    table = pooled_table(pooled_rows, markdown=False)
+    assert len(table) == 1 + 4 and all(line in printed for line in table)
+    pooled = (out / "pooled.md").read_text()
+    assert "seeds 3, 4, 7" in pooled and pooled.count("\n| single | 0 |") == 4
+    assert "| 7 | " in pooled
+
+
+@pytest.mark.parametrize(("seeds", "message"), [
+    ("3-1", "'3-1': seeds are whole numbers ≥ 0, a range low-high"),
+    ("two", "'two' is not a seed or a range of seeds"),
+    ("-2", "'-2' is not a seed"),
+    ("0-2,2", "seed 2 is given twice"),
+])
+def test_bad_seed_lists_are_refused_before_any_work(tmp_path, capsys, seeds, message):
+    out = tmp_path / "x"
+    with pytest.raises(SystemExit) as exit_:
+        main(["calibrate", "--seeds", seeds, "--out", str(out)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "--seeds" in err and message in err, err
+    assert not out.exists()
+
+
+def test_one_seed_or_several_not_both(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["calibrate", "--seed", "1", "--seeds", "2", "--out", str(tmp_path / "x")])
+    assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_several_seeds_refuse_what_one_seed_refuses(tmp_path):
+    with pytest.raises(cal.ConfigError, match="seed 5 is given twice"):
+        calibrate_seeds(["single"], tmp_path / "a", seeds=[5, 5], maps=1)
+    with pytest.raises(cal.ConfigError, match="--seeds"):
+        calibrate_seeds(["single"], tmp_path / "a", seeds=[], maps=1)
+    with pytest.raises(cal.ConfigError, match="--sonar five"):
+        calibrate_seeds(["five"], tmp_path / "a", seeds=[1], maps=1)
+    with pytest.raises(cal.ConfigError, match="--maps"):
+        calibrate_seeds(["single"], tmp_path / "a", seeds=[1], maps=0)
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "notes.txt").write_text("mine")
+    with pytest.raises(cal.ConfigError, match="is not empty"):
+        calibrate_seeds(["single"], full, seeds=[1], maps=1)
+    assert not (tmp_path / "a").exists()
 
 
 @pytest.mark.parametrize(("argv", "message"), [

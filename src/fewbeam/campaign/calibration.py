@@ -103,6 +103,7 @@ OBSTACLES_CSV = "obstacles.csv"
 BINS_CSV = "bins.csv"
 FIGURE_PNG = "reliability.png"
 SUMMARY_MD = "summary.md"
+POOLED_MD = "pooled.md"
 
 CALIBRATION_COLUMNS = ("sonar", "sector", "range_lo_m", "range_hi_m", "p_lo", "p_hi",
                        "cell_pings", "occupied")
@@ -447,6 +448,48 @@ def calibrate(sonars: list[str] | None = None, out: str | Path = "fewbeam-calibr
     return result
 
 
+def seed_directory(out: str | Path, seed: int) -> Path:
+    """Where :func:`calibrate_seeds` writes seed ``seed``'s run: ``out/seed-<seed>``."""
+    return Path(out) / f"seed-{seed}"
+
+
+def calibrate_seeds(sonars: list[str] | None = None, out: str | Path = "fewbeam-calibration",
+                    *, seeds: list[int], maps: int = DEFAULT_MAPS, workers: int = 1,
+                    progress: bool | None = None,
+                    on_seed=None) -> tuple[list[Calibration], list[PooledCheck], Path]:
+    """:func:`calibrate` on each of ``seeds`` (``out/seed-S``), then the checks pooled over them
+    (:func:`pool_checks`) in ``out/pooled.md``; returns the runs, the pooled rows and that file.
+
+    One 200-map run's share of missing obstacle-pings varies from seed to seed by about
+    half of check (b)'s allowance (``docs/belief-log.md`` §12), so whether the belief meets
+    a check is better read from many seeds than from one.  ``on_seed(result)`` is called as
+    each run ends.  Everything is checked before the first episode runs.
+    """
+    if (not isinstance(seeds, (list, tuple)) or not seeds
+            or any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in seeds)):
+        raise ConfigError(f"--seeds {seeds!r}: expected one or more whole numbers ≥ 0")
+    repeated = sorted({v for v in seeds if list(seeds).count(v) > 1})
+    if repeated:
+        raise ConfigError(f"--seeds: seed {repeated[0]} is given twice")
+    path = check_output_directory(out)
+    if path.is_dir() and any(path.iterdir()):
+        raise ConfigError(f"--out {out}: is not empty; calibrate --seeds writes a directory "
+                          f"seed-S per seed and {POOLED_MD} into a new or empty directory")
+    sonars = list(sonars) if sonars else list(PRESETS)
+    check_calibration(sonars, seed_directory(out, seeds[0]), maps=maps, seed=seeds[0],
+                      workers=workers)
+    runs = []
+    for seed in seeds:
+        runs.append(calibrate(sonars, seed_directory(out, seed), maps=maps, seed=seed,
+                              workers=workers, progress=progress))
+        if on_seed is not None:
+            on_seed(runs[-1])
+    pooled = pool_checks([run.checks() for run in runs])
+    file = path / POOLED_MD
+    file.write_text(pooled_markdown(runs, pooled))
+    return runs, pooled, file
+
+
 def _run_parallel(tasks: list, workers: int, bar: Progress) -> list[Tally]:
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                initializer=die_with_parent, initargs=(os.getpid(),))
@@ -671,6 +714,57 @@ def pool_checks(runs: list[list[CheckRow]]) -> list[PooledCheck]:
     return pooled
 
 
+def pooled_table(pooled: list[PooledCheck], *, markdown: bool) -> list[str]:
+    """The pooled checks (:func:`pool_checks`) as table lines (Markdown, or plain columns)."""
+    def share(x: float, digits: int = 2) -> str:
+        return "–" if math.isnan(x) else f"{100 * x:.{digits}f} %"
+
+    over = f"{100 * TARGET_MISSING:g} %"
+    head = ("sonar", "sector", "band (m)", "runs passing", f"(a) lowest at p ≥ {CONFIDENT_P:g}",
+            "(b) pooled", "(b) per run: mean ± sd, largest", f"runs over {over}",
+            "(c) largest gap")
+    body = []
+    for p in pooled:
+        whole = p.missing / p.obstacle_pings if p.obstacle_pings else math.nan
+        body.append((p.sonar, str(p.sector), f"{p.range_lo_m:g}–{p.range_hi_m:g}",
+                     f"{p.passing} of {p.runs}", share(p.lowest_confident, 1),
+                     f"{share(whole)} ({p.missing}/{p.obstacle_pings})",
+                     f"{share(p.missing_mean)} ± {share(p.missing_sd)}, {share(p.missing_max)}",
+                     str(p.missing_over),
+                     "–" if math.isnan(p.largest_gap) else f"{p.largest_gap:.3f}"))
+    if markdown:
+        return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+                + ["| " + " | ".join(row) + " |" for row in body])
+    widths = [max(len(x) for x in col) for col in zip(head, *body, strict=True)]
+    return ["  ".join(x.ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
+            for row in (head, *body)]
+
+
+def pooled_markdown(runs: list[Calibration], pooled: list[PooledCheck]) -> str:
+    """``pooled.md`` of :func:`calibrate_seeds`: the seeds, each run's rows passing, the pooled
+    checks."""
+    seeds = [run.seed for run in runs]
+    checks = [run.checks() for run in runs]
+    passing = [sum(r.ok for r in rows) for rows in checks]
+    whole = sum(p == len(rows) for p, rows in zip(passing, checks, strict=True))
+    lines = [f"# Calibration of the onboard belief over {len(runs)} seeds "
+             f"({runs[0].maps} maps each)", "",
+             f"`fewbeam calibrate` on the seeds {', '.join(map(str, seeds))}, one run each "
+             "(`seed-S/`, with its own files and `summary.md`). "
+             f"All rows pass on {whole} of the {len(runs)} runs.", "",
+             "| seed | rows passing |", "|---|---|"]
+    lines += [f"| {seed} | {p} of {len(rows)} |"
+              for seed, p, rows in zip(seeds, passing, checks, strict=True)]
+    lines += ["", "## The checks pooled over the runs", "",
+              "(a) the lowest share of any run; (b) the missing obstacle-pings of every run "
+              "summed, then each run's share (its mean, standard deviation and largest) and the "
+              f"runs over {100 * TARGET_MISSING:g} %; (c) the largest worst-bin gap of any run. "
+              "A map's obstacle-pings are correlated, so the pooled share is the belief's "
+              "expected rate and the spread what one run may show.", ""]
+    lines += pooled_table(pooled, markdown=True)
+    return "\n".join(lines) + "\n"
+
+
 # --------------------------------------------------------------------------- files
 
 
@@ -816,6 +910,7 @@ def summary_markdown(result: Calibration) -> str:
 
 
 __all__ = ["BAND_M", "CALIBRATION_COLUMNS", "OBSTACLES_COLUMNS", "PROBABILITY_EDGES",
-           "Calibration", "CheckRow", "PooledCheck", "Tally", "calibrate", "cell_distance_m",
-           "check_calibration", "check_table", "obstacle_pings", "pool_checks",
-           "probability_bin", "read_checks", "run_maps", "score_pings"]
+           "Calibration", "CheckRow", "PooledCheck", "Tally", "calibrate", "calibrate_seeds",
+           "cell_distance_m", "check_calibration", "check_table", "obstacle_pings",
+           "pool_checks", "pooled_markdown", "pooled_table", "probability_bin", "read_checks",
+           "run_maps", "score_pings", "seed_directory"]
