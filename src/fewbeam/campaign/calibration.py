@@ -608,6 +608,16 @@ def _sector_label(grid, sector: int) -> str:
     return f"{sector} [{lo:+.1f}°, {hi:+.1f}°]"
 
 
+def _table_lines(head: tuple, body: list[tuple], *, markdown: bool) -> list[str]:
+    """A table as lines: Markdown, or plain columns padded for a terminal."""
+    if markdown:
+        return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+                + ["| " + " | ".join(row) + " |" for row in body])
+    widths = [max(len(x) for x in col) for col in zip(head, *body, strict=True)]
+    return ["  ".join(x.ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
+            for row in (head, *body)]
+
+
 def check_table(rows: list[CheckRow], *, markdown: bool) -> list[str]:
     """The acceptance checks as table lines (Markdown, or plain columns for a terminal)."""
     head = ("sonar", "sector", "band (m)", f"(a) occupied at p ≥ {CONFIDENT_P:g}",
@@ -623,12 +633,7 @@ def check_table(rows: list[CheckRow], *, markdown: bool) -> list[str]:
                      f"{a} {'pass' if r.confident_ok else 'FAIL'}",
                      f"{b} {'pass' if r.missing_ok else 'FAIL'}",
                      f"{c} {'pass' if r.gap_ok else 'FAIL'}", "pass" if r.ok else "FAIL"))
-    if markdown:
-        return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-                + ["| " + " | ".join(row) + " |" for row in body])
-    widths = [max(len(x) for x in col) for col in zip(head, *body, strict=True)]
-    return ["  ".join(x.ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
-            for row in (head, *body)]
+    return _table_lines(head, body, markdown=markdown)
 
 
 def read_checks(out: str | Path) -> list[CheckRow]:
@@ -732,12 +737,7 @@ def pooled_table(pooled: list[PooledCheck], *, markdown: bool) -> list[str]:
                      f"{share(p.missing_mean)} ± {share(p.missing_sd)}, {share(p.missing_max)}",
                      str(p.missing_over),
                      "–" if math.isnan(p.largest_gap) else f"{p.largest_gap:.3f}"))
-    if markdown:
-        return (["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-                + ["| " + " | ".join(row) + " |" for row in body])
-    widths = [max(len(x) for x in col) for col in zip(head, *body, strict=True)]
-    return ["  ".join(x.ljust(w) for x, w in zip(row, widths, strict=True)).rstrip()
-            for row in (head, *body)]
+    return _table_lines(head, body, markdown=markdown)
 
 
 def pooled_markdown(runs: list[Calibration], pooled: list[PooledCheck]) -> str:
