@@ -37,6 +37,7 @@ import argparse
 import math
 import os
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -398,9 +399,9 @@ def _seed_list(text: str) -> list[int]:
             raise argparse.ArgumentTypeError(
                 f"{part.strip()!r}: seeds are whole numbers ≥ 0, a range low-high")
         seeds += range(lo, hi + 1)
-    repeated = sorted({v for v in seeds if seeds.count(v) > 1})
-    if repeated:
-        raise argparse.ArgumentTypeError(f"seed {repeated[0]} is given twice")
+    if len(set(seeds)) < len(seeds):
+        twice = min(v for v, k in Counter(seeds).items() if k > 1)
+        raise argparse.ArgumentTypeError(f"seed {twice} is given twice")
     return seeds
 
 

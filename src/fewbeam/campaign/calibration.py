@@ -36,6 +36,7 @@ import math
 import os
 import sys
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -468,9 +469,9 @@ def calibrate_seeds(sonars: list[str] | None = None, out: str | Path = "fewbeam-
     if (not isinstance(seeds, (list, tuple)) or not seeds
             or any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in seeds)):
         raise ConfigError(f"--seeds {seeds!r}: expected one or more whole numbers ≥ 0")
-    repeated = sorted({v for v in seeds if list(seeds).count(v) > 1})
-    if repeated:
-        raise ConfigError(f"--seeds: seed {repeated[0]} is given twice")
+    if len(set(seeds)) < len(seeds):
+        twice = min(v for v, k in Counter(seeds).items() if k > 1)
+        raise ConfigError(f"--seeds: seed {twice} is given twice")
     path = check_output_directory(out)
     if path.is_dir() and any(path.iterdir()):
         raise ConfigError(f"--out {out}: is not empty; calibrate --seeds writes a directory "
