@@ -263,6 +263,7 @@ def test_pooled_checks_sum_the_runs_and_give_their_spread():
     assert a.missing_sd == pytest.approx(np.std([0.01, 0.03, 0.04], ddof=1))
     assert a.missing_max == pytest.approx(0.04)
     assert a.lowest_confident == pytest.approx(0.85)
+    assert (a.confident_occupied, a.confident) == (180, 200)     # the third run has none
     assert a.largest_gap == pytest.approx(0.2)           # the run with no bin that full left out
     b = pooled[1]                                         # one run with no obstacle-ping
     assert (b.runs, b.passing, b.missing, b.obstacle_pings, b.missing_over) == (2, 1, 1, 10, 1)

@@ -684,6 +684,8 @@ class PooledCheck(NamedTuple):
     range_hi_m: float
     runs: int                   # runs that hold this row
     passing: int                # runs where all three checks pass
+    confident_occupied: int     # (a), pooled: the occupied cell-pings at p ≥ CONFIDENT_P of
+    confident: int              # every run, of so many
     lowest_confident: float     # (a): the lowest share occupied at p ≥ CONFIDENT_P (NaN: none)
     missing: int                # (b), pooled: the missing obstacle-pings of every run
     obstacle_pings: int
@@ -696,7 +698,7 @@ class PooledCheck(NamedTuple):
 
 def pool_checks(runs: list[list[CheckRow]]) -> list[PooledCheck]:
     """The checks of several runs of ``fewbeam calibrate`` (seeds), row by row: how many runs
-    pass, (b) pooled and its spread from run to run, the extremes of (a) and (c).  One run's
+    pass, (a) and (b) pooled, (b)'s spread from run to run, the extremes of (a) and (c).  One run's
     share missing varies from seed to seed (a map's obstacle-pings are correlated), so the
     pooled share is the belief's expected rate and the spread what one run of its maps may
     show."""
@@ -711,6 +713,7 @@ def pool_checks(runs: list[list[CheckRow]]) -> list[PooledCheck]:
         gaps = [r.worst_gap for r in rows if r.worst_bin >= 0]
         pooled.append(PooledCheck(
             *key, len(rows), sum(r.ok for r in rows),
+            sum(r.confident_occupied for r in rows), sum(r.confident for r in rows),
             min(confident) if confident else math.nan,
             sum(r.missing for r in rows), sum(r.obstacle_pings for r in rows),
             float(share.mean()) if share.size else math.nan,
@@ -726,14 +729,17 @@ def pooled_table(pooled: list[PooledCheck], *, markdown: bool) -> list[str]:
         return "–" if math.isnan(x) else f"{100 * x:.{digits}f} %"
 
     over = f"{100 * TARGET_MISSING:g} %"
-    head = ("sonar", "sector", "band (m)", "runs passing", f"(a) lowest at p ≥ {CONFIDENT_P:g}",
-            "(b) pooled", "(b) per run: mean ± sd, largest", f"runs over {over}",
-            "(c) largest gap")
+    head = ("sonar", "sector", "band (m)", "runs passing",
+            f"(a) occupied at p ≥ {CONFIDENT_P:g}, pooled", "(a) lowest run", "(b) pooled",
+            "(b) per run: mean ± sd, largest", f"runs over {over}", "(c) largest gap")
     body = []
     for p in pooled:
         whole = p.missing / p.obstacle_pings if p.obstacle_pings else math.nan
+        sure = p.confident_occupied / p.confident if p.confident else math.nan
         body.append((p.sonar, str(p.sector), f"{p.range_lo_m:g}–{p.range_hi_m:g}",
-                     f"{p.passing} of {p.runs}", share(p.lowest_confident, 1),
+                     f"{p.passing} of {p.runs}",
+                     f"{share(sure, 1)} ({p.confident_occupied}/{p.confident})",
+                     share(p.lowest_confident, 1),
                      f"{share(whole)} ({p.missing}/{p.obstacle_pings})",
                      f"{share(p.missing_mean)} ± {share(p.missing_sd)}, {share(p.missing_max)}",
                      str(p.missing_over),
@@ -757,11 +763,12 @@ def pooled_markdown(runs: list[Calibration], pooled: list[PooledCheck]) -> str:
     lines += [f"| {seed} | {p} of {len(rows)} |"
               for seed, p, rows in zip(seeds, passing, checks, strict=True)]
     lines += ["", "## The checks pooled over the runs", "",
-              "(a) the lowest share of any run; (b) the missing obstacle-pings of every run "
-              "summed, then each run's share (its mean, standard deviation and largest) and the "
-              f"runs over {100 * TARGET_MISSING:g} %; (c) the largest worst-bin gap of any run. "
-              "A map's obstacle-pings are correlated, so the pooled share is the belief's "
-              "expected rate and the spread what one run may show.", ""]
+              f"(a) the occupied cell-pings at p ≥ {CONFIDENT_P:g} of every run summed, and the "
+              "lowest share of any run; (b) the missing obstacle-pings of every run summed, "
+              "then each run's share (its mean, standard deviation and largest) and the runs "
+              f"over {100 * TARGET_MISSING:g} %; (c) the largest worst-bin gap of any run. "
+              "A map's pings are correlated, so a pooled share is the belief's expected rate "
+              "and the spread what one run may show.", ""]
     lines += pooled_table(pooled, markdown=True)
     return "\n".join(lines) + "\n"
 
