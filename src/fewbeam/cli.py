@@ -37,7 +37,6 @@ import argparse
 import math
 import os
 import sys
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -301,6 +300,8 @@ def cmd_calibrate(args) -> int:
         print(f"seed {result.seed}: {sum(r.ok for r in rows)} of {len(rows)} rows pass "
               f"({result.elapsed_s:.1f} s)", flush=True)
 
+    print(f"calibrating on {len(args.seeds)} seed(s), {args.maps} maps each: "
+          f"{_seed_text(args.seeds)}", flush=True)
     runs, pooled, file = calibrate_seeds(sonars, args.out, seeds=args.seeds, maps=args.maps,
                                          workers=args.workers, on_seed=one_seed)
     whole = sum(all(r.ok for r in run.checks()) for run in runs)
@@ -385,7 +386,7 @@ def _whole(minimum: int):
 
 
 def _seed_list(text: str) -> list[int]:
-    """An argparse type: seeds as ranges and commas, "14-53" or "0-4,13", each once."""
+    """An argparse type: seeds as ranges and commas, "14-53" or "0-4,13"."""
     seeds: list[int] = []
     for part in text.split(","):
         first, dash, last = part.strip().partition("-")
@@ -399,10 +400,18 @@ def _seed_list(text: str) -> list[int]:
             raise argparse.ArgumentTypeError(
                 f"{part.strip()!r}: seeds are whole numbers ≥ 0, a range low-high")
         seeds += range(lo, hi + 1)
-    if len(set(seeds)) < len(seeds):
-        twice = min(v for v, k in Counter(seeds).items() if k > 1)
-        raise argparse.ArgumentTypeError(f"seed {twice} is given twice")
-    return seeds
+    return seeds                        # (a seed given twice: refused by calibrate_seeds)
+
+
+def _seed_text(seeds: list[int]) -> str:
+    """Seeds as ranges and commas again: [0, 1, 2, 13] → "0-2,13"."""
+    parts, start = [], 0
+    for k in range(1, len(seeds) + 1):
+        if k == len(seeds) or seeds[k] != seeds[k - 1] + 1:
+            lo, hi = seeds[start], seeds[k - 1]
+            parts.append(str(lo) if lo == hi else f"{lo}-{hi}")
+            start = k
+    return ",".join(parts)
 
 
 def _number(low: float, high: float, unit: str, *, low_open: bool = False):
@@ -507,7 +516,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "the belief at every ping against the true obstacles at the true pose. "
                     "Writes calibration.csv, obstacles.csv, bins.csv, reliability.png and "
                     "summary.md (Brier score, calibration error, issue 13's acceptance checks) "
-                    "into --out, a new or empty directory.")
+                    "into --out, a new or empty directory; with --seeds, those files for each "
+                    "seed in --out/seed-S, and the checks pooled over the seeds in "
+                    "--out/pooled.md, written again as each seed ends.")
     p.add_argument("--sonar", nargs="+", action="extend", metavar="S",
                    help=f"preset names ({presets}) or sonar TOML files [every preset]")
     p.add_argument("--maps", type=_whole(1), default=200, metavar="N",

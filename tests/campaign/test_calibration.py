@@ -276,6 +276,7 @@ def test_calibrating_several_seeds_pools_the_runs_of_each(tmp_path, capsys):
     assert main(["calibrate", "--sonar", "single", "--maps", "1", "--seeds", "3-4,7",
                  "--out", str(out)]) == 0
     printed = capsys.readouterr().out
+    assert "calibrating on 3 seed(s), 1 maps each: 3-4,7" in printed
     assert sorted(p.name for p in out.iterdir()) == ["pooled.md", "seed-3", "seed-4", "seed-7"]
     runs = [read_checks(out / f"seed-{s}") for s in (3, 4, 7)]
     alone = calibrate(["single"], tmp_path / "alone", maps=1, seed=4, progress=False)
@@ -283,28 +284,55 @@ def test_calibrating_several_seeds_pools_the_runs_of_each(tmp_path, capsys):
     assert (out / "seed-4" / "bins.csv").read_bytes() == (
         tmp_path / "alone" / "bins.csv").read_bytes()
     assert runs[0] != runs[1]                       # and the seeds' maps differ
-    pooled_rows = pool_checks(runs)
-    assert [p.runs for p in pooled_rows] == [3] * 4
-    table = pooled_table(pooled_rows, markdown=False)
-    assert len(table) == 1 + 4 and all(line in printed for line in table)
-    pooled = (out / "pooled.md").read_text()
-    assert "seeds 3, 4, 7" in pooled and pooled.count("\n| single | 0 |") == 4
-    assert "| 7 | " in pooled
+    for seed, rows in zip((3, 4, 7), runs, strict=True):
+        assert f"seed {seed}: {sum(r.ok for r in rows)} of 4 rows pass" in printed
+    pooled = pool_checks(runs)                      # the files' rows, pooled, are those shown
+    assert all(line in printed for line in pooled_table(pooled, markdown=False))
+    text = (out / "pooled.md").read_text()
+    assert "\n".join(pooled_table(pooled, markdown=True)) in text
+    assert "seeds 3, 4, 7" in text and "Not run" not in text
+
+
+def test_a_campaign_of_seeds_stopped_part_way_keeps_the_seeds_it_finished(tmp_path,
+                                                                          monkeypatch):
+    calls = []
+    real = cal.calibrate
+
+    def stop_at_the_second(*args, **kwargs):
+        calls.append(kwargs["seed"])
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cal, "calibrate", stop_at_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        calibrate_seeds(["single"], tmp_path / "a", seeds=range(5, 8), maps=1, progress=False)
+    assert calls == [5, 6]
+    text = (tmp_path / "a" / "pooled.md").read_text()
+    assert "seeds 5, one run each" in text and "Not run (yet): 6, 7." in text
+    one = pool_checks([read_checks(tmp_path / "a" / "seed-5")])
+    assert "\n".join(pooled_table(one, markdown=True)) in text
+    assert all(math.isnan(p.missing_sd) for p in one)   # one run: no spread
+    assert all("± –," in line for line in pooled_table(one, markdown=False)[1:])
 
 
 @pytest.mark.parametrize(("seeds", "message"), [
     ("3-1", "'3-1': seeds are whole numbers ≥ 0, a range low-high"),
     ("two", "'two' is not a seed or a range of seeds"),
     ("-2", "'-2' is not a seed"),
-    ("0-2,2", "seed 2 is given twice"),
 ])
-def test_bad_seed_lists_are_refused_before_any_work(tmp_path, capsys, seeds, message):
-    out = tmp_path / "x"
+def test_bad_seed_lists_are_refused_by_the_parser(tmp_path, capsys, seeds, message):
     with pytest.raises(SystemExit) as exit_:
-        main(["calibrate", "--seeds", seeds, "--out", str(out)])
+        main(["calibrate", "--seeds", seeds, "--out", str(tmp_path / "x")])
     assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert "--seeds" in err and message in err, err
+
+
+def test_a_seed_given_twice_is_refused_before_any_work(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["calibrate", "--seeds", "0-2,2", "--out", str(out)]) == 2
+    assert "fewbeam: error: --seeds: seed 2 is given twice" in capsys.readouterr().err
     assert not out.exists()
 
 
@@ -317,8 +345,9 @@ def test_one_seed_or_several_not_both(tmp_path, capsys):
 def test_several_seeds_refuse_what_one_seed_refuses(tmp_path):
     with pytest.raises(cal.ConfigError, match="seed 5 is given twice"):
         calibrate_seeds(["single"], tmp_path / "a", seeds=[5, 5], maps=1)
-    with pytest.raises(cal.ConfigError, match="--seeds"):
-        calibrate_seeds(["single"], tmp_path / "a", seeds=[], maps=1)
+    for bad in ([], [-1], [1.5], None):
+        with pytest.raises(cal.ConfigError, match="--seeds"):
+            calibrate_seeds(["single"], tmp_path / "a", seeds=bad, maps=1)
     with pytest.raises(cal.ConfigError, match="--sonar five"):
         calibrate_seeds(["five"], tmp_path / "a", seeds=[1], maps=1)
     with pytest.raises(cal.ConfigError, match="--maps"):

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import csv
 import math
+import operator
 import os
 import sys
 import time
@@ -455,19 +456,24 @@ def seed_directory(out: str | Path, seed: int) -> Path:
 
 
 def calibrate_seeds(sonars: list[str] | None = None, out: str | Path = "fewbeam-calibration",
-                    *, seeds: list[int], maps: int = DEFAULT_MAPS, workers: int = 1,
+                    *, seeds, maps: int = DEFAULT_MAPS, workers: int = 1,
                     progress: bool | None = None,
                     on_seed=None) -> tuple[list[Calibration], list[PooledCheck], Path]:
     """:func:`calibrate` on each of ``seeds`` (``out/seed-S``), then the checks pooled over them
     (:func:`pool_checks`) in ``out/pooled.md``; returns the runs, the pooled rows and that file.
 
-    One 200-map run's share of missing obstacle-pings varies from seed to seed by about
-    half of check (b)'s allowance (``docs/belief-log.md`` §12), so whether the belief meets
-    a check is better read from many seeds than from one.  ``on_seed(result)`` is called as
-    each run ends.  Everything is checked before the first episode runs.
+    One 200-map run's share of missing obstacle-pings in the worst band has a standard
+    deviation of about 0.4 points from seed to seed (``docs/belief-log.md`` §12–13), so
+    whether the belief meets a check is better read from many seeds than from one.
+    ``pooled.md`` is written again as each run ends, so a campaign stopped part-way leaves
+    the pooled checks of the seeds it finished; ``on_seed(result)`` is called then too.
+    Everything is checked before the first episode runs.
     """
-    if (not isinstance(seeds, (list, tuple)) or not seeds
-            or any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in seeds)):
+    try:
+        seeds = [operator.index(v) for v in seeds]
+    except TypeError:
+        raise ConfigError(f"--seeds {seeds!r}: expected whole numbers ≥ 0") from None
+    if not seeds or min(seeds) < 0:
         raise ConfigError(f"--seeds {seeds!r}: expected one or more whole numbers ≥ 0")
     if len(set(seeds)) < len(seeds):
         twice = min(v for v, k in Counter(seeds).items() if k > 1)
@@ -479,15 +485,14 @@ def calibrate_seeds(sonars: list[str] | None = None, out: str | Path = "fewbeam-
     sonars = list(sonars) if sonars else list(PRESETS)
     check_calibration(sonars, seed_directory(out, seeds[0]), maps=maps, seed=seeds[0],
                       workers=workers)
-    runs = []
+    runs, pooled, file = [], [], path / POOLED_MD
     for seed in seeds:
         runs.append(calibrate(sonars, seed_directory(out, seed), maps=maps, seed=seed,
                               workers=workers, progress=progress))
+        pooled = pool_checks([run.checks() for run in runs])
+        file.write_text(pooled_markdown(runs, pooled, planned=seeds))
         if on_seed is not None:
             on_seed(runs[-1])
-    pooled = pool_checks([run.checks() for run in runs])
-    file = path / POOLED_MD
-    file.write_text(pooled_markdown(runs, pooled))
     return runs, pooled, file
 
 
@@ -747,10 +752,12 @@ def pooled_table(pooled: list[PooledCheck], *, markdown: bool) -> list[str]:
     return _table_lines(head, body, markdown=markdown)
 
 
-def pooled_markdown(runs: list[Calibration], pooled: list[PooledCheck]) -> str:
+def pooled_markdown(runs: list[Calibration], pooled: list[PooledCheck], *,
+                    planned: list[int] | None = None) -> str:
     """``pooled.md`` of :func:`calibrate_seeds`: the seeds, each run's rows passing, the pooled
-    checks."""
+    checks; ``planned``, the seeds asked for, names those not run (yet)."""
     seeds = [run.seed for run in runs]
+    left = [v for v in (planned or []) if v not in seeds]
     checks = [run.checks() for run in runs]
     passing = [sum(r.ok for r in rows) for rows in checks]
     whole = sum(p == len(rows) for p, rows in zip(passing, checks, strict=True))
@@ -758,7 +765,8 @@ def pooled_markdown(runs: list[Calibration], pooled: list[PooledCheck]) -> str:
              f"({runs[0].maps} maps each)", "",
              f"`fewbeam calibrate` on the seeds {', '.join(map(str, seeds))}, one run each "
              "(`seed-S/`, with its own files and `summary.md`). "
-             f"All rows pass on {whole} of the {len(runs)} runs.", "",
+             f"All rows pass on {whole} of the {len(runs)} runs."
+             + (f" Not run (yet): {', '.join(map(str, left))}." if left else ""), "",
              "| seed | rows passing |", "|---|---|"]
     lines += [f"| {seed} | {p} of {len(rows)} |"
               for seed, p, rows in zip(seeds, passing, checks, strict=True)]
