@@ -326,6 +326,14 @@ def run_maps(spec: str, map_ids: tuple[int, ...], seed: int) -> Tally:
 # --------------------------------------------------------------------------- the command
 
 
+def _new_or_empty(out: str | Path, writes: str) -> Path:
+    """``out`` as a path, refused unless it can be created or is an empty directory."""
+    path = check_output_directory(out)
+    if path.is_dir() and any(path.iterdir()):
+        raise ConfigError(f"--out {out}: is not empty; {writes} into a new or empty directory")
+    return path
+
+
 def check_calibration(sonars: list[str], out: str | Path, *, maps: int, seed: int = 0,
                       workers: int = 1) -> dict[str, Scenario]:
     """Refuse what cannot run before any work; returns each sonar's scenario, by its name.
@@ -339,11 +347,8 @@ def check_calibration(sonars: list[str], out: str | Path, *, maps: int, seed: in
             raise ConfigError(f"{name} {value!r}: expected a whole number ≥ {minimum}")
     if not sonars:
         raise ConfigError("--sonar: no sonar given")
-    path = check_output_directory(out)
-    if path.is_dir() and any(path.iterdir()):
-        raise ConfigError(f"--out {out}: is not empty; calibrate writes {CALIBRATION_CSV}, "
-                          f"{OBSTACLES_CSV}, {BINS_CSV}, {FIGURE_PNG} and {SUMMARY_MD} into a "
-                          "new or empty directory")
+    _new_or_empty(out, f"calibrate writes {CALIBRATION_CSV}, {OBSTACLES_CSV}, {BINS_CSV}, "
+                       f"{FIGURE_PNG} and {SUMMARY_MD}")
     scenarios: dict[str, Scenario] = {}
     specs: dict[str, str] = {}
     for spec in sonars:
@@ -478,10 +483,8 @@ def calibrate_seeds(sonars: list[str] | None = None, out: str | Path = "fewbeam-
     if len(set(seeds)) < len(seeds):
         twice = min(v for v, k in Counter(seeds).items() if k > 1)
         raise ConfigError(f"--seeds: seed {twice} is given twice")
-    path = check_output_directory(out)
-    if path.is_dir() and any(path.iterdir()):
-        raise ConfigError(f"--out {out}: is not empty; calibrate --seeds writes a directory "
-                          f"seed-S per seed and {POOLED_MD} into a new or empty directory")
+    path = _new_or_empty(out, f"calibrate --seeds writes a directory seed-S per seed and "
+                              f"{POOLED_MD}")
     sonars = list(sonars) if sonars else list(PRESETS)
     check_calibration(sonars, seed_directory(out, seeds[0]), maps=maps, seed=seeds[0],
                       workers=workers)
